@@ -1,0 +1,33 @@
+# Everything a fresh Debian/Ubuntu machine with Python >= 3.11 and a C++ compiler needs.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+
+.PHONY: setup demo test bench clean
+
+# visilibity is an sdist whose build needs SWIG: take swig from PyPI into the venv and build
+# visilibity without build isolation so that it finds it on PATH.
+$(STAMP): pyproject.toml Makefile
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet swig setuptools wheel
+	PATH="$(abspath $(BIN)):$$PATH" $(BIN)/python -m pip install --quiet --no-build-isolation "visilibity>=1.0.10"
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: setup
+	$(BIN)/swathwing inspect examples/farm-u-pond.geojson
+
+test: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/python -m pytest
+
+bench: setup
+	$(BIN)/python tests/bench/bench_planner.py
+
+clean:
+	rm -rf $(VENV) out .pytest_cache

@@ -1,0 +1,5 @@
+"""Errors a user can cause in planning (impossible settings, unplannable geometry)."""
+
+
+class PlanningError(ValueError):
+    """A plan cannot be made with these settings; the message says which and why."""
