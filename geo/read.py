@@ -1,0 +1,392 @@
+"""Read fields, no-fly zones and launch points from GeoJSON, KML, QGroundControl .plan and WKT."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from shapely.geometry import Polygon
+from shapely.geometry.polygon import orient
+
+from geo.errors import InputError
+from geo.frame import LocalFrame, unwrap_longitudes
+from geo.job import Area, Job, Launch, LocalJob, LocalLaunch
+from geo.validate import (
+    MAX_EXTENT_M,
+    check_coordinate,
+    check_polygon,
+    check_ring_simple,
+    clean_ring,
+)
+
+ROLES = ("field", "nofly", "launch")
+SUFFIXES = {
+    ".geojson": "geojson",
+    ".json": "geojson",
+    ".kml": "kml",
+    ".plan": "plan",
+    ".wkt": "wkt",
+}
+
+
+@dataclass
+class _RawArea:
+    name: str
+    role: str
+    where: str
+    rings: list  # [exterior, hole, ...], each a sequence of (lon, lat)
+    properties: dict = field(default_factory=dict)
+
+
+@dataclass
+class _Raw:
+    areas: list[_RawArea] = field(default_factory=list)
+    launches: list[Launch] = field(default_factory=list)
+
+
+def _role(value: object, where: str, default: str) -> str:
+    if value is None:
+        return default
+    role = str(value).strip().lower().replace("-", "").replace("_", "").replace(" ", "")
+    if role == "nfz":
+        role = "nofly"
+    if role not in ROLES:
+        raise InputError(f"{where}: unknown role '{value}' (expected one of {', '.join(ROLES)})")
+    return role
+
+
+def _launch(lon: object, lat: object, heading: object, ident: object, where: str) -> Launch:
+    try:
+        x, y = float(lon), float(lat)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: coordinates must be numbers") from None
+    check_coordinate(x, y, where)
+    hd = None
+    if heading is not None:
+        try:
+            hd = float(heading)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise InputError(f"{where}: heading_deg '{heading}' is not a number") from None
+        if not math.isfinite(hd):
+            raise InputError(f"{where}: heading_deg is not finite")
+    return Launch(x, y, hd, None if ident is None else str(ident), where)
+
+
+# --- GeoJSON -----------------------------------------------------------------------------
+
+
+def _geojson(path: Path, raw: _Raw) -> None:
+    try:
+        doc = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: not valid JSON ({e})") from None
+    if not isinstance(doc, dict) or "type" not in doc:
+        raise InputError(f"{path}: not a GeoJSON object (no 'type')")
+    if doc["type"] == "FeatureCollection":
+        feats = doc.get("features")
+        if not isinstance(feats, list):
+            raise InputError(f"{path}: FeatureCollection without a 'features' list")
+    elif doc["type"] == "Feature":
+        feats = [doc]
+    else:
+        feats = [{"type": "Feature", "properties": {}, "geometry": doc}]
+    for i, ft in enumerate(feats):
+        props = (ft.get("properties") or {}) if isinstance(ft, dict) else {}
+        name = str(props.get("name") or props.get("id") or f"{path.stem} #{i}")
+        where = f"{path}: feature {i} '{name}'"
+        geom = ft.get("geometry") if isinstance(ft, dict) else None
+        if not isinstance(geom, dict):
+            raise InputError(f"{where}: has no geometry")
+        _geojson_geometry(geom, props, name, where, raw)
+
+
+def _geojson_geometry(geom: dict, props: dict, name: str, where: str, raw: _Raw) -> None:
+    kind, coords = geom.get("type"), geom.get("coordinates")
+    if kind == "GeometryCollection":
+        for k, g in enumerate(geom.get("geometries") or []):
+            _geojson_geometry(g, props, f"{name} #{k}", f"{where}, geometry {k}", raw)
+        return
+    if kind == "Point":
+        if _role(props.get("role"), where, "launch") != "launch":
+            raise InputError(f"{where}: a Point can only be a launch point")
+        if not isinstance(coords, list) or len(coords) < 2:
+            raise InputError(f"{where}: a Point needs [lon, lat]")
+        raw.launches.append(
+            _launch(coords[0], coords[1], props.get("heading_deg"), props.get("id"), where)
+        )
+        return
+    if kind == "Polygon":
+        polys = [coords]
+    elif kind == "MultiPolygon":
+        polys = coords
+    else:
+        raise InputError(f"{where}: geometry type '{kind}' is not supported (Polygon, Point)")
+    role = _role(props.get("role"), where, "field")
+    if role == "launch":
+        raise InputError(f"{where}: role 'launch' needs a Point geometry")
+    if not isinstance(polys, list) or not polys:
+        raise InputError(f"{where}: empty {kind}")
+    for k, rings in enumerate(polys):
+        if not isinstance(rings, list) or not rings:
+            raise InputError(f"{where}: empty polygon")
+        sub = f"{where}, polygon {k}" if kind == "MultiPolygon" else where
+        nm = f"{name} #{k}" if kind == "MultiPolygon" else name
+        raw.areas.append(_RawArea(nm, role, sub, rings, dict(props)))
+
+
+# --- KML ---------------------------------------------------------------------------------
+
+
+def _kml_coords(text: str | None, where: str) -> list:
+    out = []
+    for tok in (text or "").split():
+        parts = tok.split(",")
+        if len(parts) < 2:
+            raise InputError(f"{where}: malformed KML coordinate '{tok}'")
+        out.append(parts[:2])
+    return out
+
+
+def _kml(path: Path, raw: _Raw) -> None:
+    from lxml import etree
+
+    try:
+        tree = etree.parse(str(path), etree.XMLParser(resolve_entities=False, no_network=True))
+    except etree.XMLSyntaxError as e:
+        raise InputError(f"{path}: not valid KML/XML ({e})") from None
+
+    def q(node, expr: str):
+        return node.xpath(expr)
+
+    marks = q(tree, "//*[local-name()='Placemark']")
+    for i, pm in enumerate(marks):
+        names = q(pm, "./*[local-name()='name']/text()")
+        name = names[0].strip() if names else f"{path.stem} #{i}"
+        where = f"{path}: placemark {i} '{name}'"
+        role_vals = q(
+            pm,
+            ".//*[local-name()='Data'][@name='role']/*[local-name()='value']/text()"
+            " | .//*[local-name()='SimpleData'][@name='role']/text()",
+        )
+        explicit = role_vals[0] if role_vals else None
+        if explicit is None:
+            low = name.lower().replace("-", "").replace(" ", "")
+            explicit = next((r for r in ROLES if low.startswith(r)), None)
+        heading = q(
+            pm,
+            ".//*[local-name()='Data'][@name='heading_deg']/*[local-name()='value']/text()"
+            " | .//*[local-name()='SimpleData'][@name='heading_deg']/text()",
+        )
+        for k, poly in enumerate(q(pm, ".//*[local-name()='Polygon']")):
+            sub = f"{where}, polygon {k}"
+            role = _role(explicit, sub, "field")
+            if role == "launch":
+                raise InputError(f"{sub}: role 'launch' needs a Point")
+            outer = q(poly, "./*[local-name()='outerBoundaryIs']//*[local-name()='coordinates']")
+            inner = q(poly, "./*[local-name()='innerBoundaryIs']//*[local-name()='coordinates']")
+            if not outer:
+                raise InputError(f"{sub}: Polygon without outerBoundaryIs")
+            rings = [_kml_coords(outer[0].text, sub)] + [_kml_coords(r.text, sub) for r in inner]
+            raw.areas.append(_RawArea(name, role, sub, rings, {"name": name}))
+        for k, pt in enumerate(q(pm, ".//*[local-name()='Point']/*[local-name()='coordinates']")):
+            sub = f"{where}, point {k}"
+            if _role(explicit, sub, "launch") != "launch":
+                raise InputError(f"{sub}: a Point can only be a launch point")
+            c = _kml_coords(pt.text, sub)
+            if len(c) != 1:
+                raise InputError(f"{sub}: a Point needs exactly one coordinate")
+            raw.launches.append(
+                _launch(c[0][0], c[0][1], heading[0] if heading else None, name, sub)
+            )
+
+
+# --- QGroundControl .plan -----------------------------------------------------------------
+
+
+def _circle_ring(lat: float, lon: float, radius: float) -> list:
+    import pyproj
+
+    az = np.linspace(0.0, 360.0, 64, endpoint=False)
+    lons, lats, _ = pyproj.Geod(ellps="WGS84").fwd(
+        np.full(64, lon), np.full(64, lat), az, np.full(64, radius)
+    )
+    return list(zip(lons[::-1], lats[::-1], strict=True))
+
+
+def _plan(path: Path, raw: _Raw) -> None:
+    try:
+        doc = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: not valid JSON ({e})") from None
+    if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
+        raise InputError(f"{path}: not a QGroundControl plan (fileType is not 'Plan')")
+    mission = doc.get("mission") or {}
+    for i, item in enumerate(mission.get("items") or []):
+        if item.get("type") == "ComplexItem" and item.get("complexItemType") == "survey":
+            where = f"{path}: mission item {i} (survey)"
+            poly = item.get("polygon") or []
+            ring = [(p[1], p[0]) for p in poly if isinstance(p, list) and len(p) >= 2]
+            raw.areas.append(_RawArea(f"{path.stem} survey {i}", "field", where, [ring], {}))
+    fence = doc.get("geoFence") or {}
+    for i, fp in enumerate(fence.get("polygons") or []):
+        if fp.get("inclusion", True) is False:
+            where = f"{path}: geofence polygon {i}"
+            ring = [(p[1], p[0]) for p in fp.get("polygon") or []]
+            raw.areas.append(_RawArea(f"no-fly {i}", "nofly", where, [ring], {}))
+    for i, fc in enumerate(fence.get("circles") or []):
+        if fc.get("inclusion", True) is False:
+            where = f"{path}: geofence circle {i}"
+            c = fc.get("circle") or {}
+            center, radius = c.get("center"), c.get("radius")
+            if not (isinstance(center, list) and len(center) >= 2 and (radius or 0) > 0):
+                raise InputError(f"{where}: needs a center [lat, lon] and a positive radius")
+            ring = _circle_ring(float(center[0]), float(center[1]), float(radius))
+            raw.areas.append(_RawArea(f"no-fly circle {i}", "nofly", where, [ring], {}))
+    home = mission.get("plannedHomePosition")
+    if isinstance(home, list) and len(home) >= 2:
+        raw.launches.append(_launch(home[1], home[0], None, "home", f"{path}: plannedHomePosition"))
+
+
+# --- WKT ---------------------------------------------------------------------------------
+
+
+def _wkt(path: Path, raw: _Raw) -> None:
+    import shapely.wkt
+    from shapely.errors import GEOSException
+
+    text = path.read_text().strip()
+    chunks = [c for c in text.splitlines() if c.strip()] if text else []
+    if not chunks:
+        raise InputError(f"{path}: empty WKT file")
+    try:
+        geoms = [shapely.wkt.loads(text)]
+    except (GEOSException, ValueError):
+        geoms = []
+        for n, line in enumerate(chunks):
+            try:
+                geoms.append(shapely.wkt.loads(line))
+            except (GEOSException, ValueError):
+                raise InputError(f"{path}, line {n + 1}: not valid WKT") from None
+    k = 0
+    for g in geoms:
+        parts = getattr(g, "geoms", [g])
+        for p in parts:
+            where = f"{path}: geometry {k}"
+            if p.geom_type != "Polygon":
+                raise InputError(f"{where}: {p.geom_type} is not supported (POLYGON, MULTIPOLYGON)")
+            if p.is_empty:
+                raise InputError(f"{where}: empty polygon")
+            rings = [list(p.exterior.coords)] + [list(r.coords) for r in p.interiors]
+            raw.areas.append(_RawArea(f"{path.stem} #{k}", "field", where, rings, {}))
+            k += 1
+
+
+READERS = {"geojson": _geojson, "kml": _kml, "plan": _plan, "wkt": _wkt}
+
+
+def read_job(paths: Sequence[str | Path]) -> Job:
+    """Read and validate the input files of one job (geographic coordinates)."""
+    raw = _Raw()
+    if not paths:
+        raise InputError("no input file given")
+    for p in paths:
+        path = Path(p)
+        kind = SUFFIXES.get(path.suffix.lower())
+        if kind is None:
+            raise InputError(
+                f"{path}: unknown file type '{path.suffix or '(none)'}' "
+                f"(expected {', '.join(sorted(SUFFIXES))})"
+            )
+        if not path.is_file():
+            raise InputError(f"{path}: no such file")
+        READERS[kind](path, raw)
+    if not any(a.role == "field" for a in raw.areas):
+        raise InputError(f"{', '.join(map(str, paths))}: no field polygon found")
+    areas = _clean_areas(raw.areas)
+    fields = tuple(a for a, r in zip(areas, raw.areas, strict=True) if r.role == "field")
+    nofly = tuple(a for a, r in zip(areas, raw.areas, strict=True) if r.role == "nofly")
+    ref = float(fields[0].polygon.exterior.coords[0][0])
+    launches = tuple(
+        Launch(
+            float(unwrap_longitudes(np.array([q.lon]), ref)[0]), q.lat, q.heading_deg, q.id, q.where
+        )
+        for q in raw.launches
+    )
+    return Job(fields, nofly, launches)
+
+
+def _clean_areas(raws: Iterable[_RawArea]) -> list[Area]:
+    raws = list(raws)
+    ref = None
+    out = []
+    for r in raws:
+        rings = []
+        for k, ring in enumerate(r.rings):
+            label = r.where if k == 0 else f"{r.where}, hole {k}"
+            lonlat, idx = clean_ring(ring, label)
+            if ref is None:
+                ref = float(lonlat[0, 0])
+            lonlat[:, 0] = unwrap_longitudes(lonlat[:, 0], ref)
+            rings.append((lonlat, idx))
+        poly = Polygon(rings[0][0], [h[0] for h in rings[1:]])
+        props = dict(r.properties)
+        props["_rings"] = rings  # original vertex indices, for messages after projection
+        out.append(Area(r.name, poly, r.where, props))
+    return out
+
+
+def job_frame(job: Job) -> LocalFrame:
+    """The job's local frame, centred on its fields."""
+    xs = np.concatenate([np.asarray(a.polygon.exterior.coords)[:, 0] for a in job.fields])
+    ys = np.concatenate([np.asarray(a.polygon.exterior.coords)[:, 1] for a in job.fields])
+    return LocalFrame.around(xs, ys)
+
+
+def _local_polygon(area: Area, frame: LocalFrame) -> Polygon:
+    rings_xy = []
+    for k, (lonlat, idx) in enumerate(area.properties["_rings"]):
+        label = area.where if k == 0 else f"{area.where}, hole {k}"
+        x, y = frame.to_local(lonlat[:, 0], lonlat[:, 1])
+        xy = np.column_stack((x, y))
+        check_ring_simple(xy, idx, lonlat, label, frame.to_geo)
+        rings_xy.append(xy)
+    exterior = orient(Polygon(rings_xy[0]), 1.0)
+    holes = [Polygon(h) for h in rings_xy[1:]]
+    poly = check_polygon(exterior, holes, area.where)
+    return orient(poly, 1.0)
+
+
+def localize(job: Job, frame: LocalFrame | None = None) -> LocalJob:
+    """The job in its local frame, every polygon checked in metres."""
+    frame = frame or job_frame(job)
+    fields = tuple(_local_polygon(a, frame) for a in job.fields)
+    nofly = tuple(_local_polygon(a, frame) for a in job.nofly)
+    everything = [*fields, *nofly]
+    minx = min(p.bounds[0] for p in everything)
+    miny = min(p.bounds[1] for p in everything)
+    maxx = max(p.bounds[2] for p in everything)
+    maxy = max(p.bounds[3] for p in everything)
+    span = math.hypot(maxx - minx, maxy - miny)
+    if span > MAX_EXTENT_M:
+        raise InputError(
+            f"the job's fields and no-fly zones span {span / 1000:.1f} km, more than "
+            f"{MAX_EXTENT_M / 1000:g} km: swathwing's local plane assumes smaller jobs; split it"
+        )
+    launches = []
+    for q in job.launches:
+        x, y = frame.to_local(np.array([q.lon]), np.array([q.lat]))
+        if math.hypot(float(x[0]), float(y[0])) > MAX_EXTENT_M:
+            raise InputError(f"{q.where}: launch point is more than 50 km from the field")
+        heading = None if q.heading_deg is None else math.radians(90.0 - q.heading_deg)
+        launches.append(LocalLaunch(float(x[0]), float(y[0]), heading, q.id))
+    props = tuple({k: v for k, v in a.properties.items() if k != "_rings"} for a in job.fields)
+    return LocalJob(frame, fields, tuple(a.name for a in job.fields), props, nofly, tuple(launches))
+
+
+def load(paths: Sequence[str | Path]) -> LocalJob:
+    """Read, validate and project a job's files."""
+    return localize(read_job(paths))

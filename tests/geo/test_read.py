@@ -1,0 +1,227 @@
+import json
+from pathlib import Path
+
+import pytest
+
+from geo.errors import InputError
+from geo.read import load, read_job
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+SQUARE = [[7.0, 45.0], [7.01, 45.0], [7.01, 45.01], [7.0, 45.01], [7.0, 45.0]]
+HOLE = [[7.004, 45.004], [7.006, 45.004], [7.006, 45.006], [7.004, 45.006], [7.004, 45.004]]
+
+
+def write(tmp_path: Path, name: str, content) -> Path:
+    p = tmp_path / name
+    p.write_text(content if isinstance(content, str) else json.dumps(content))
+    return p
+
+
+def feature(coords, **props):
+    return {
+        "type": "Feature",
+        "properties": props,
+        "geometry": {"type": "Polygon", "coordinates": coords},
+    }
+
+
+def fc(*features):
+    return {"type": "FeatureCollection", "features": list(features)}
+
+
+@pytest.mark.parametrize("path", sorted(DATA.glob("*.geojson")), ids=lambda p: p.stem)
+def test_bench_field_areas_match_within_0_1_percent(path):
+    doc = json.loads(path.read_text())
+    expected = doc["features"][0]["properties"]["area_m2"]
+    job = load([path])
+    assert abs(job.fields[0].area / expected - 1) < 1e-3
+
+
+def test_roles_holes_nofly_and_launches():
+    job = load([DATA / "farm-150ha-u-two-holes.geojson"])
+    assert len(job.fields) == 1 and len(job.fields[0].interiors) == 2
+    assert len(job.nofly) == 1 and len(job.launches) == 3
+    poly = job.fields[0]
+    assert poly.exterior.is_ccw and all(not r.is_ccw for r in poly.interiors)
+
+
+def test_bare_polygon_multipolygon_and_feature(tmp_path):
+    bare = write(tmp_path, "a.geojson", {"type": "Polygon", "coordinates": [SQUARE, HOLE]})
+    job = load([bare])
+    assert len(job.fields) == 1 and len(job.fields[0].interiors) == 1
+    shifted = [[[x + 0.02, y] for x, y in SQUARE]]
+    multi = write(tmp_path, "b.json", {"type": "MultiPolygon", "coordinates": [[SQUARE], shifted]})
+    assert len(load([multi]).fields) == 2
+    single = write(tmp_path, "c.geojson", feature([SQUARE], name="North"))
+    assert load([single]).field_names == ("North",)
+
+
+def test_several_files_form_one_job(tmp_path):
+    a = write(tmp_path, "a.geojson", fc(feature([SQUARE])))
+    b = write(tmp_path, "b.geojson", fc(feature([HOLE], role="nofly")))
+    job = load([a, b])
+    assert len(job.fields) == 1 and len(job.nofly) == 1
+
+
+def test_launch_heading_is_converted_to_local_radians(tmp_path):
+    pt = {
+        "type": "Feature",
+        "properties": {"role": "launch", "heading_deg": 90, "id": "w1"},
+        "geometry": {"type": "Point", "coordinates": [7.0, 44.999]},
+    }
+    job = load([write(tmp_path, "a.geojson", fc(feature([SQUARE]), pt))])
+    (q,) = job.launches
+    assert q.id == "w1" and abs(q.heading) < 1e-12  # east is 0 rad
+
+
+def test_duplicate_and_closing_vertices_are_normalised(tmp_path):
+    ring = [SQUARE[0], SQUARE[0], SQUARE[1], SQUARE[2], SQUARE[2], SQUARE[3], SQUARE[0], SQUARE[0]]
+    job = load([write(tmp_path, "a.geojson", feature([ring]))])
+    assert len(job.fields[0].exterior.coords) == 5
+
+
+def test_antimeridian_field(tmp_path):
+    ring = [[179.995, -17.0], [-179.995, -17.0], [-179.995, -16.99], [179.995, -16.99]]
+    job = load([write(tmp_path, "a.geojson", feature([ring]))])
+    area = job.fields[0].area
+    assert 1.1e6 < area < 1.2e6  # about 1.06 km x 1.11 km, not a 360-degree band
+    assert abs(abs(job.frame.lon0) - 180) < 1e-6
+
+
+def test_kml_placemarks(tmp_path):
+    kml = """<?xml version="1.0" encoding="UTF-8"?>
+<kml xmlns="http://www.opengis.net/kml/2.2"><Document>
+<Placemark><name>Block A</name><Polygon>
+ <outerBoundaryIs><LinearRing><coordinates>7,45 7.01,45 7.01,45.01 7,45.01 7,45</coordinates></LinearRing></outerBoundaryIs>
+ <innerBoundaryIs><LinearRing><coordinates>7.004,45.004 7.006,45.004 7.006,45.006 7.004,45.006 7.004,45.004</coordinates></LinearRing></innerBoundaryIs>
+</Polygon></Placemark>
+<Placemark><name>Tower</name><ExtendedData><Data name="role"><value>nofly</value></Data></ExtendedData>
+<Polygon><outerBoundaryIs><LinearRing><coordinates>7.02,45 7.03,45 7.03,45.01 7.02,45</coordinates></LinearRing></outerBoundaryIs></Polygon></Placemark>
+<Placemark><name>launch west</name><Point><coordinates>6.999,45.005,0</coordinates></Point></Placemark>
+</Document></kml>"""
+    job = load([write(tmp_path, "f.kml", kml)])
+    assert job.field_names == ("Block A",)
+    assert len(job.fields[0].interiors) == 1 and len(job.nofly) == 1
+    assert job.launches[0].id == "launch west"
+
+
+def test_qgc_plan_survey_fence_and_home(tmp_path):
+    plan = {
+        "fileType": "Plan",
+        "version": 1,
+        "geoFence": {
+            "version": 2,
+            "polygons": [
+                {"inclusion": False, "polygon": [[45.002, 7.02], [45.002, 7.03], [45.008, 7.03]]},
+                {"inclusion": True, "polygon": [[45, 7], [45, 8], [46, 8]]},
+            ],
+            "circles": [{"inclusion": False, "circle": {"center": [45.02, 7.005], "radius": 50}}],
+        },
+        "mission": {
+            "plannedHomePosition": [44.999, 7.0, 100],
+            "items": [
+                {"type": "SimpleItem", "command": 22},
+                {
+                    "type": "ComplexItem",
+                    "complexItemType": "survey",
+                    "polygon": [[lat, lon] for lon, lat in SQUARE[:-1]],
+                },
+            ],
+        },
+        "rallyPoints": {"points": []},
+    }
+    job = load([write(tmp_path, "m.plan", plan)])
+    assert len(job.fields) == 1 and len(job.nofly) == 2 and len(job.launches) == 1
+    assert abs(job.nofly[1].area - 3.14159 * 2500) < 40
+    assert (
+        abs(
+            job.fields[0].area
+            - load([write(tmp_path, "s.geojson", feature([SQUARE]))]).fields[0].area
+        )
+        < 1e-3
+    )
+
+
+def test_wkt(tmp_path):
+    wkt = "POLYGON ((7 45, 7.01 45, 7.01 45.01, 7 45.01, 7 45), (7.004 45.004, 7.006 45.004, 7.006 45.006, 7.004 45.004))"
+    job = load([write(tmp_path, "f.wkt", wkt)])
+    assert len(job.fields[0].interiors) == 1
+    multi = "MULTIPOLYGON (((7 45, 7.01 45, 7.01 45.01, 7 45)), ((7.02 45, 7.03 45, 7.03 45.01, 7.02 45)))"
+    assert len(load([write(tmp_path, "g.wkt", multi)]).fields) == 2
+
+
+BAD = {
+    "self-intersection": (
+        feature([[[7, 45], [7.01, 45.01], [7.01, 45], [7, 45.01]]], name="bow"),
+        "feature 0 'bow': self-intersection: edges 0-1 and 2-3 cross near lat 45.00",
+    ),
+    "two vertices": (feature([[[7, 45], [7.01, 45], [7, 45]]]), "at least 3 distinct vertices"),
+    "collinear": (feature([[[7, 45], [7.01, 45], [7.02, 45]]]), "too small to survey"),
+    "tiny": (
+        feature([[[7, 45], [7.00001, 45], [7.00001, 45.00001], [7, 45.00001]]]),
+        "area 0.9 m² is too small to survey",
+    ),
+    "swapped": (
+        feature([[[45, 7], [45, 100.0], [45.01, 7.01]]]),
+        "vertex 1: latitude 100 is out of range (the pair looks swapped",
+    ),
+    "longitude range": (
+        feature([[[190, 45], [191, 45], [191, 46]]]),
+        "longitude 190 is out of range",
+    ),
+    "polar": (feature([[[7, 86], [8, 86], [8, 87]]]), "beyond ±85°"),
+    "hole outside": (
+        feature([SQUARE, [[x + 0.05, y] for x, y in HOLE]]),
+        "hole 1: lies outside the field's exterior",
+    ),
+    "hole crossing": (
+        feature([SQUARE, [[7.008, 45.004], [7.012, 45.004], [7.012, 45.006], [7.008, 45.006]]]),
+        "hole 1: extends outside the field's exterior",
+    ),
+    "hole touching": (
+        feature([SQUARE, [[7.0, 45.004], [7.006, 45.004], [7.006, 45.006], [7.0, 45.006]]]),
+        "hole 1: touches the field's exterior",
+    ),
+    "wide": (feature([[[7, 45], [7.8, 45], [7.8, 45.1], [7, 45.1]]]), "wider than 50 km"),
+    "unknown role": (feature([SQUARE], role="pond"), "unknown role 'pond'"),
+    "no geometry": ({"type": "Feature", "properties": {}, "geometry": None}, "has no geometry"),
+    "line": (
+        {
+            "type": "Feature",
+            "properties": {},
+            "geometry": {"type": "LineString", "coordinates": [[7, 45], [8, 45]]},
+        },
+        "geometry type 'LineString' is not supported",
+    ),
+    "text coordinates": (feature([[["a", "b"], [1, 2], [3, 4]]]), "coordinates must be [lon, lat]"),
+    "only nofly": (feature([SQUARE], role="nofly"), "no field polygon found"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD), ids=str)
+def test_malformed_geojson_names_the_problem(tmp_path, case):
+    doc, message = BAD[case]
+    path = write(tmp_path, "bad.geojson", doc)
+    with pytest.raises(InputError) as err:
+        load([path])
+    assert message in str(err.value)
+    assert str(path) in str(err.value) or "no field" in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_unknown_file_type_and_missing_file(tmp_path):
+    with pytest.raises(InputError, match=r"unknown file type '\.shp'"):
+        read_job([tmp_path / "field.shp"])
+    with pytest.raises(InputError, match="no such file"):
+        read_job([tmp_path / "nope.geojson"])
+
+
+def test_invalid_json_kml_wkt(tmp_path):
+    with pytest.raises(InputError, match="not valid JSON"):
+        read_job([write(tmp_path, "a.geojson", "{nope")])
+    with pytest.raises(InputError, match="not valid KML"):
+        read_job([write(tmp_path, "a.kml", "<kml><unclosed></kml>")])
+    with pytest.raises(InputError, match="not valid WKT"):
+        read_job([write(tmp_path, "a.wkt", "POLYGON ((7 45, 8")])
+    with pytest.raises(InputError, match="not a QGroundControl plan"):
+        read_job([write(tmp_path, "a.plan", {"fileType": "Other"})])
