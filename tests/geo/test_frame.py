@@ -2,7 +2,7 @@ import math
 
 import numpy as np
 import pyproj
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Polygon
 
@@ -34,16 +34,18 @@ def test_round_trip_below_a_millimetre(lat0, lon0, az, dist):
     az1=st.floats(0, 360),
     r1=st.floats(0, 5_000),
     az2=st.floats(0, 360),
-    r2=st.floats(0, 5_000),
+    r2=st.floats(100, 5_000),
 )
 def test_distances_within_one_ppm_over_10_km(lat0, lon0, az1, r1, az2, r2):
     frame = LocalFrame(lat0, lon0)
     lon_a, lat_a, _ = GEOD.fwd(lon0, lat0, az1, r1)
     lon_b, lat_b, _ = GEOD.fwd(lon0, lat0, az2, r2)
+    assume(abs(az1 - az2) >= 1.0 or abs(r1 - r2) >= 1.0)
     _, _, true = GEOD.inv(lon_a, lat_a, lon_b, lat_b)
     x, y = frame.to_local(np.array([lon_a, lon_b]), np.array([lat_a, lat_b]))
     local = math.hypot(x[1] - x[0], y[1] - y[0])
-    assert abs(local - true) <= 1e-6 * max(true, 1.0) + 1e-6
+    # below a metre pyproj.Geod's own rounding dominates; r2 >= 100 keeps the pair apart
+    assert abs(local - true) <= 1e-6 * true + 1e-6
 
 
 def test_axes_point_east_and_north():

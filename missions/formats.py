@@ -1,0 +1,594 @@
+"""The files operators load: QGroundControl .plan, Mission Planner .waypoints, GeoJSON and KML.
+
+Formats followed to the letter:
+- .plan: QGroundControl's JSON plan (``MissionItem::save`` / ``SimpleMissionItem::save`` in
+  QGC's MissionManager; https://docs.qgroundcontrol.com/master/en/qgc-dev-guide/file_formats/plan.html),
+  as read by MAVSDK's ``mission_raw.import_qgroundcontrol_mission``.
+- .waypoints: ``QGC WPL 110`` (https://mavlink.io/en/file_formats/), line 0 the home position.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+from lxml import etree
+from shapely.affinity import translate
+from shapely.geometry import LineString, MultiLineString, MultiPolygon, Polygon, box, mapping
+from shapely.geometry.base import BaseGeometry
+from shapely.geometry.polygon import orient
+
+from geo.frame import LocalFrame
+from missions.atomic import write_text_atomic
+from missions.errors import MissionError
+from missions.item import (
+    FRAME_GLOBAL_RELATIVE_ALT,
+    FRAME_GLOBAL_RELATIVE_ALT_INT,
+    NAV_WAYPOINT,
+    MissionItem,
+)
+
+Home = tuple[float, float, float]
+"""(lat, lon, alt): degrees, degrees, metres AMSL."""
+
+# QGroundControl's values: MAV_AUTOPILOT_PX4, MAV_TYPE_FIXED_WING, QGroundControlQmlGlobal::AltMode.
+FIRMWARE_PX4 = 12
+VEHICLE_FIXED_WING = 1
+ALT_MODE_RELATIVE = 1
+ALT_MODE_AMSL = 2
+ALT_MODE_TERRAIN_FRAME = 4
+MAV_FRAME_GLOBAL = 0
+MAV_FRAME_GLOBAL_INT = 5
+MAV_FRAME_GLOBAL_TERRAIN_ALT = 10
+MAV_FRAME_GLOBAL_TERRAIN_ALT_INT = 11
+
+# The altitude mode QGC saves with an item of each frame; items of other frames (DO_ commands
+# in MAV_FRAME_MISSION) carry no altitude, and QGC writes no altitude keys for them.
+_ALT_MODE_OF_FRAME = {
+    FRAME_GLOBAL_RELATIVE_ALT: ALT_MODE_RELATIVE,
+    FRAME_GLOBAL_RELATIVE_ALT_INT: ALT_MODE_RELATIVE,
+    MAV_FRAME_GLOBAL: ALT_MODE_AMSL,
+    MAV_FRAME_GLOBAL_INT: ALT_MODE_AMSL,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT: ALT_MODE_TERRAIN_FRAME,
+    MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: ALT_MODE_TERRAIN_FRAME,
+}
+
+WAYPOINTS_HEADER = "QGC WPL 110"
+
+PathLike = str | os.PathLike[str]
+
+
+# ----------------------------------------------------------------------------- numbers, coordinates
+
+
+def _finite_or_none(value: float, what: str) -> float | None:
+    # QGC saves a NaN param as JSON null (QJsonValue has no NaN) and reads null back as NaN.
+    v = float(value)
+    if math.isnan(v):
+        return None
+    if math.isinf(v):
+        raise MissionError(f"{what} is infinite; a mission file cannot hold it")
+    return v
+
+
+def _lat(value: float, what: str) -> float:
+    v = float(value)
+    if not -90.0 <= v <= 90.0:
+        raise MissionError(f"{what}: latitude {v!r} is outside [-90, 90]")
+    return v
+
+
+def _lon(value: float, what: str) -> float:
+    v = float(value)
+    if not math.isfinite(v):
+        raise MissionError(f"{what}: longitude {v!r} is not a number")
+    # Longitudes unwrapped across the antimeridian (e.g. 180.2) go back into [-180, 180);
+    # values already in range are kept bit for bit.
+    if not -180.0 <= v <= 180.0:
+        v = (v + 180.0) % 360.0 - 180.0
+    return v
+
+
+def _item_position(item: MissionItem, where: str) -> tuple[float, float]:
+    if math.isnan(item.lat) and math.isnan(item.lon):
+        return item.lat, item.lon
+    return _lat(item.lat, where), _lon(item.lon, where)
+
+
+# ----------------------------------------------------------------------------- QGroundControl .plan
+
+
+def _plan_item(item: MissionItem, jump_id: int) -> dict[str, Any]:
+    where = f"mission item {jump_id}"
+    lat, lon = _item_position(item, where)
+    params = [_finite_or_none(p, f"{where} param{i + 1}") for i, p in enumerate(item.params)]
+    params += [
+        _finite_or_none(lat, f"{where} latitude"),
+        _finite_or_none(lon, f"{where} longitude"),
+        _finite_or_none(item.alt, f"{where} altitude"),
+    ]
+    out: dict[str, Any] = {
+        "autoContinue": bool(item.autocontinue),
+        "command": int(item.command),
+        "doJumpId": jump_id,
+        "frame": int(item.frame),
+        "params": params,
+        "type": "SimpleItem",
+    }
+    alt_mode = _ALT_MODE_OF_FRAME.get(int(item.frame))
+    if alt_mode is not None:
+        # What SimpleMissionItem::save adds for items that specify an altitude.
+        out["AMSLAltAboveTerrain"] = None
+        out["Altitude"] = params[6]
+        out["AltitudeMode"] = alt_mode
+    return out
+
+
+def _fence_ring(ring: Sequence[Sequence[float]], index: int) -> list[list[float]]:
+    pts = [[_lat(p[0], f"no-fly zone {index}"), _lon(p[1], f"no-fly zone {index}")] for p in ring]
+    # QGC's polygons list each vertex once; a closed ring repeats its first vertex.
+    if len(pts) > 1 and pts[0] == pts[-1]:
+        pts.pop()
+    if len(pts) < 3:
+        raise MissionError(f"no-fly zone {index} has {len(pts)} distinct vertices; at least 3")
+    return pts
+
+
+def plan_json(
+    items: Sequence[MissionItem],
+    *,
+    home: Home,
+    cruise_speed: float,
+    hover_speed: float = 5.0,
+    nofly_polygons: Iterable[Sequence[Sequence[float]]] = (),
+) -> dict[str, Any]:
+    """The QGroundControl .plan document (SimpleItems only) for these items, as a dict."""
+    if not items:
+        raise MissionError("a .plan needs at least one mission item")
+    for name, speed in (("cruise speed", cruise_speed), ("hover speed", hover_speed)):
+        if not (math.isfinite(speed) and speed > 0):
+            raise MissionError(f"{name} must be a positive number of m/s, not {speed!r}")
+    home_lat = _lat(home[0], "home position")
+    home_lon = _lon(home[1], "home position")
+    home_alt = _finite_or_none(home[2], "home altitude")
+    polygons = [
+        {"inclusion": False, "polygon": _fence_ring(ring, k), "version": 1}
+        for k, ring in enumerate(nofly_polygons)
+    ]
+    return {
+        "fileType": "Plan",
+        "geoFence": {"circles": [], "polygons": polygons, "version": 2},
+        "groundStation": "swathwing",
+        "mission": {
+            "cruiseSpeed": float(cruise_speed),
+            "firmwareType": FIRMWARE_PX4,
+            "globalPlanAltitudeMode": ALT_MODE_RELATIVE,
+            "hoverSpeed": float(hover_speed),
+            "items": [_plan_item(it, k + 1) for k, it in enumerate(items)],
+            "plannedHomePosition": [home_lat, home_lon, home_alt],
+            "vehicleType": VEHICLE_FIXED_WING,
+            "version": 2,
+        },
+        "rallyPoints": {"points": [], "version": 2},
+        "version": 1,
+    }
+
+
+def plan_text(
+    items: Sequence[MissionItem],
+    *,
+    home: Home,
+    cruise_speed: float,
+    hover_speed: float = 5.0,
+    nofly_polygons: Iterable[Sequence[Sequence[float]]] = (),
+) -> str:
+    """The .plan file's text: sorted keys and 4-space indents like QGC, floats at full precision."""
+    doc = plan_json(
+        items,
+        home=home,
+        cruise_speed=cruise_speed,
+        hover_speed=hover_speed,
+        nofly_polygons=nofly_polygons,
+    )
+    # json writes floats with repr: the shortest text that reads back to the same double.
+    return json.dumps(doc, indent=4, sort_keys=True, allow_nan=False) + "\n"
+
+
+def write_plan(
+    path: PathLike,
+    items: Sequence[MissionItem],
+    *,
+    home: Home,
+    cruise_speed: float,
+    hover_speed: float = 5.0,
+    nofly_polygons: Iterable[Sequence[Sequence[float]]] = (),
+) -> None:
+    """Write a QGroundControl .plan file atomically."""
+    text = plan_text(
+        items,
+        home=home,
+        cruise_speed=cruise_speed,
+        hover_speed=hover_speed,
+        nofly_polygons=nofly_polygons,
+    )
+    write_text_atomic(path, text)
+
+
+def _num(value: Any, where: str) -> float:
+    if value is None:
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise MissionError(f"{where}: expected a number or null, found {value!r}")
+    return float(value)
+
+
+def _int(value: Any, where: str) -> int:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not math.isfinite(value)
+        or value != int(value)
+    ):
+        raise MissionError(f"{where}: expected an integer, found {value!r}")
+    return int(value)
+
+
+def _item_from_plan(obj: Any, where: str) -> MissionItem:
+    if not isinstance(obj, Mapping):
+        raise MissionError(f"{where}: expected an object")
+    for key in ("command", "params"):
+        if key not in obj:
+            raise MissionError(f"{where}: missing {key!r}")
+    params = obj["params"]
+    if not isinstance(params, list):
+        raise MissionError(f"{where}: 'params' is not a list")
+    if len(params) == 4 and isinstance(obj.get("coordinate"), list):
+        # Older QGC plans keep param5..7 apart, in "coordinate".
+        params = params + obj["coordinate"]
+    if len(params) != 7:
+        raise MissionError(f"{where}: 'params' has {len(params)} values, expected 7")
+    p = [_num(v, f"{where} param{i + 1}") for i, v in enumerate(params)]
+    return MissionItem(
+        command=_int(obj["command"], f"{where} command"),
+        params=(p[0], p[1], p[2], p[3]),
+        lat=p[4],
+        lon=p[5],
+        alt=p[6],
+        frame=_int(obj.get("frame", FRAME_GLOBAL_RELATIVE_ALT), f"{where} frame"),
+        autocontinue=bool(obj.get("autoContinue", True)),
+    )
+
+
+def read_plan_items(path: PathLike) -> tuple[list[MissionItem], dict[str, Any]]:
+    """A .plan's mission items and its whole parsed document (home, speeds, geofence).
+
+    SimpleItems are read as they are; a ComplexItem (a QGC survey) contributes the explicit
+    items QGC stores inside it.
+    """
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as e:
+        raise MissionError(f"{path}: cannot read: {e}") from e
+    except json.JSONDecodeError as e:
+        raise MissionError(f"{path}: not JSON: {e}") from e
+    if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
+        raise MissionError(f"{path}: not a QGroundControl plan (fileType is not 'Plan')")
+    mission = doc.get("mission")
+    if not isinstance(mission, dict) or not isinstance(mission.get("items"), list):
+        raise MissionError(f"{path}: no mission items")
+    items: list[MissionItem] = []
+    for k, obj in enumerate(mission["items"]):
+        where = f"{path}: mission item {k + 1}"
+        kind = obj.get("type") if isinstance(obj, dict) else None
+        if kind == "SimpleItem":
+            items.append(_item_from_plan(obj, where))
+        elif kind == "ComplexItem":
+            transect = obj.get("TransectStyleComplexItem")
+            sub = transect.get("Items") if isinstance(transect, dict) else None
+            if not isinstance(sub, list):
+                raise MissionError(
+                    f"{where}: ComplexItem {obj.get('complexItemType')!r} without explicit items"
+                )
+            items.extend(_item_from_plan(s, f"{where}.{j + 1}") for j, s in enumerate(sub))
+        else:
+            raise MissionError(f"{where}: unknown item type {kind!r}")
+    return items, doc
+
+
+# ----------------------------------------------------------------------------- .waypoints
+
+
+def _fmt(value: float, min_digits: int) -> str:
+    v = float(value)
+    if math.isnan(v):
+        return "NaN"  # what Mission Planner (.NET) writes; pymavlink, QGC and MAVSDK read it
+    if math.isinf(v):
+        raise MissionError("an infinite value cannot be written to a .waypoints file")
+    # Shortest digits that read back to the same double, never in exponent notation, with
+    # at least `min_digits` decimals (pymavlink's own save keeps 6, about 0.1 m).
+    return np.format_float_positional(v, unique=True, trim="k", min_digits=min_digits)
+
+
+def _wp_line(seq: int, current: int, item: MissionItem, lat: float, lon: float) -> str:
+    fields = [str(seq), str(current), str(int(item.frame)), str(int(item.command))]
+    fields += [_fmt(p, 6) for p in item.params]
+    fields += [_fmt(lat, 8), _fmt(lon, 8), _fmt(item.alt, 6), str(int(bool(item.autocontinue)))]
+    return "\t".join(fields)
+
+
+def waypoints_text(items: Sequence[MissionItem], home: Home) -> str:
+    """A ``QGC WPL 110`` file: line 0 the home position, then the items, tab-separated."""
+    home_item = MissionItem(
+        command=NAV_WAYPOINT, alt=float(home[2]), frame=MAV_FRAME_GLOBAL, autocontinue=True
+    )
+    lines = [WAYPOINTS_HEADER]
+    lines.append(
+        _wp_line(0, 1, home_item, _lat(home[0], "home position"), _lon(home[1], "home position"))
+    )
+    for k, item in enumerate(items, start=1):
+        lat, lon = _item_position(item, f"mission item {k}")
+        lines.append(_wp_line(k, 0, item, lat, lon))
+    return "\n".join(lines) + "\n"
+
+
+def write_waypoints(path: PathLike, items: Sequence[MissionItem], home: Home) -> None:
+    """Write a Mission Planner / MAVProxy .waypoints file atomically."""
+    write_text_atomic(path, waypoints_text(items, home))
+
+
+def read_waypoints(path: PathLike) -> tuple[list[MissionItem], Home]:
+    """A ``QGC WPL 110`` file's items (line 0, the home position, excluded) and its home."""
+    path = Path(path)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise MissionError(f"{path}: cannot read: {e}") from e
+    if not lines or lines[0].strip() != WAYPOINTS_HEADER:
+        raise MissionError(f"{path}: line 1: expected {WAYPOINTS_HEADER!r}")
+    rows: list[tuple[int, list[str]]] = []
+    for n, line in enumerate(lines[1:], start=2):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        fields = line.split()
+        if len(fields) != 12:
+            raise MissionError(f"{path}: line {n}: {len(fields)} fields, expected 12")
+        rows.append((n, fields))
+    if not rows:
+        raise MissionError(f"{path}: no home line")
+    items: list[MissionItem] = []
+    home: Home | None = None
+    for n, f in rows:
+        try:
+            frame, command = int(f[2]), int(f[3])
+            p1, p2, p3, p4, lat, lon, alt = (float(v) for v in f[4:11])
+            autocontinue = bool(int(f[11]))
+        except ValueError as e:
+            raise MissionError(f"{path}: line {n}: {e}") from e
+        if home is None:
+            home = (lat, lon, alt)
+            continue
+        items.append(MissionItem(command, (p1, p2, p3, p4), lat, lon, alt, frame, autocontinue))
+    assert home is not None
+    return items, home
+
+
+# ----------------------------------------------------------------------------- GeoJSON, KML
+
+_WORLD = box(-180.0, -90.0, 180.0, 90.0)
+
+
+def _flatten(geom: BaseGeometry) -> list[BaseGeometry]:
+    if hasattr(geom, "geoms"):
+        return [p for g in geom.geoms for p in _flatten(g)]
+    return [] if geom.is_empty else [geom]
+
+
+def _to_lonlat(frame: LocalFrame, geom: BaseGeometry) -> BaseGeometry:
+    """A local geometry in lon/lat, cut at the antimeridian (RFC 7946 section 3.1.9)."""
+    g = frame.geometry_to_geo(geom, unwrap=True)
+    minx, _, maxx, _ = g.bounds
+    if minx >= -180.0 and maxx <= 180.0:
+        return g
+    # Unwrapped, the geometry is continuous; cut it into the copies of the world it touches
+    # and bring each piece back into [-180, 180].
+    polygonal = g.geom_type in ("Polygon", "MultiPolygon")
+    parts: list[BaseGeometry] = []
+    for shift in (-360.0, 0.0, 360.0):
+        piece = shapely.intersection(translate(g, xoff=shift), _WORLD)
+        # Keep the pieces of g's own dimension (a cut can leave stray points or edges).
+        for part in _flatten(piece):
+            if part.geom_type == ("Polygon" if polygonal else "LineString"):
+                parts.append(part)
+    return MultiPolygon(parts) if polygonal else MultiLineString(parts)
+
+
+def _oriented(geom: BaseGeometry) -> BaseGeometry:
+    # RFC 7946: exterior rings counter-clockwise, holes clockwise.
+    if isinstance(geom, Polygon):
+        return orient(geom, 1.0)
+    if isinstance(geom, MultiPolygon):
+        return MultiPolygon([orient(p, 1.0) for p in geom.geoms])
+    return geom
+
+
+def _geometry_json(geom: BaseGeometry) -> dict[str, Any]:
+    # 8 decimals of a degree is about 1 mm: plenty for a map, and smaller files.
+    rounded = shapely.transform(_oriented(geom), lambda c: np.round(c, 8))
+    return json.loads(json.dumps(mapping(rounded)))
+
+
+def _line(points: Any) -> LineString:
+    return LineString(np.asarray(points, dtype=float).reshape(-1, 2))
+
+
+def _plan_features(
+    frame: LocalFrame,
+    cells: Sequence[BaseGeometry],
+    lanes: Sequence[Any],
+    vehicles: Sequence[Mapping[str, Any]],
+    nofly: Sequence[BaseGeometry],
+    field: BaseGeometry | None,
+) -> list[tuple[dict[str, Any], BaseGeometry]]:
+    """(properties, lon/lat geometry) of every feature of the plan, in drawing order."""
+    out: list[tuple[dict[str, Any], BaseGeometry]] = []
+    if field is not None:
+        out.append(({"role": "field"}, _to_lonlat(frame, field)))
+    for k, zone in enumerate(nofly):
+        out.append(({"role": "nofly", "index": k}, _to_lonlat(frame, zone)))
+    for k, cell in enumerate(cells):
+        out.append(({"role": "cell", "index": k}, _to_lonlat(frame, cell)))
+    for k, lane in enumerate(lanes):
+        out.append(({"role": "lane", "index": k}, _to_lonlat(frame, _line(lane))))
+    for v in vehicles:
+        vid = v["id"]
+        path = np.asarray(v["path"], dtype=float).reshape(-1, 2)
+        if len(path) >= 2:
+            out.append(({"role": "path", "vehicle": vid}, _to_lonlat(frame, _line(path))))
+        segments = [_line(s) for s in v.get("imaging", ())]
+        segments = [s for s in segments if len(s.coords) >= 2]
+        if segments:
+            imaging = _to_lonlat(frame, MultiLineString(segments))
+            out.append(({"role": "imaging", "vehicle": vid}, imaging))
+    return out
+
+
+def plan_geojson(
+    frame: LocalFrame,
+    *,
+    cells: Sequence[BaseGeometry] = (),
+    lanes: Sequence[Any] = (),
+    vehicles: Sequence[Mapping[str, Any]] = (),
+    nofly: Sequence[BaseGeometry] = (),
+    field: BaseGeometry | None = None,
+) -> dict[str, Any]:
+    """The plan as a GeoJSON FeatureCollection in lon/lat; each feature's ``role`` says what it is.
+
+    Inputs are in `frame`'s local metres: shapely polygons for `cells`, `nofly` and `field`,
+    ((x, y), (x, y)) segments for `lanes`, and per vehicle a dict ``{"id", "path": (k, 2)
+    array, "imaging": [segments or (m, 2) arrays]}``. Roles: field, nofly, cell, lane (these
+    with an ``index``), path and imaging (with ``vehicle``, the vehicle's id).
+    """
+    features = [
+        {"type": "Feature", "properties": props, "geometry": _geometry_json(geom)}
+        for props, geom in _plan_features(frame, cells, lanes, vehicles, nofly, field)
+    ]
+    return {"type": "FeatureCollection", "features": features}
+
+
+KML_NS = "http://www.opengis.net/kml/2.2"
+
+# Vehicle colours (matplotlib's tab10, RGB) so that a team's paths are told apart at a glance.
+_PALETTE = ["1f77b4", "ff7f0e", "2ca02c", "d62728", "9467bd", "8c564b", "e377c2", "17becf"]
+
+
+def _kml_color(rgb: str, alpha: int = 0xFF) -> str:
+    # KML colours are aabbggrr.
+    return f"{alpha:02x}{rgb[4:6]}{rgb[2:4]}{rgb[0:2]}"
+
+
+def _sub(parent: etree._Element, tag: str, text: str | None = None) -> etree._Element:
+    el = etree.SubElement(parent, f"{{{KML_NS}}}{tag}")
+    if text is not None:
+        el.text = text
+    return el
+
+
+def _style(doc: etree._Element, sid: str, line: str, width: float, fill: str | None = None) -> None:
+    style = _sub(doc, "Style")
+    style.set("id", sid)
+    ls = _sub(style, "LineStyle")
+    _sub(ls, "color", line)
+    _sub(ls, "width", f"{width:g}")
+    ps = _sub(style, "PolyStyle")
+    if fill is None:
+        _sub(ps, "fill", "0")
+    else:
+        _sub(ps, "color", fill)
+
+
+def _kml_coords(coords: Iterable[Sequence[float]]) -> str:
+    return " ".join(f"{x:.8f},{y:.8f}" for x, y, *_ in coords)
+
+
+def _kml_geometry(parent: etree._Element, geom: BaseGeometry) -> None:
+    if isinstance(geom, Polygon):
+        poly = _sub(parent, "Polygon")
+        _sub(poly, "tessellate", "1")
+        rings = [("outerBoundaryIs", geom.exterior)]
+        rings += [("innerBoundaryIs", r) for r in geom.interiors]
+        for tag, ring in rings:
+            lr = _sub(_sub(poly, tag), "LinearRing")
+            _sub(lr, "coordinates", _kml_coords(ring.coords))
+    elif isinstance(geom, LineString):
+        ls = _sub(parent, "LineString")
+        _sub(ls, "tessellate", "1")
+        _sub(ls, "coordinates", _kml_coords(geom.coords))
+    elif hasattr(geom, "geoms"):
+        multi = _sub(parent, "MultiGeometry")
+        for g in geom.geoms:
+            _kml_geometry(multi, g)
+    # Points (a degenerate cut at the antimeridian) have nothing to draw.
+
+
+def plan_kml(
+    frame: LocalFrame,
+    *,
+    cells: Sequence[BaseGeometry] = (),
+    lanes: Sequence[Any] = (),
+    vehicles: Sequence[Mapping[str, Any]] = (),
+    nofly: Sequence[BaseGeometry] = (),
+    field: BaseGeometry | None = None,
+) -> str:
+    """The plan_geojson content as KML 2.2 for Google Earth, styled by role and vehicle."""
+    features = _plan_features(frame, cells, lanes, vehicles, nofly, field)
+    kml = etree.Element(f"{{{KML_NS}}}kml", nsmap={None: KML_NS})
+    doc = _sub(kml, "Document")
+    _sub(doc, "name", "swathwing plan")
+    _style(doc, "field", _kml_color("ffff00"), 3)
+    _style(doc, "nofly", _kml_color("ff0000"), 2, fill=_kml_color("ff0000", 0x66))
+    _style(doc, "cell", _kml_color("ffffff", 0xB0), 1)
+    _style(doc, "lane", _kml_color("c0c0c0", 0x80), 1)
+    vehicle_ids = list(dict.fromkeys(p["vehicle"] for p, _ in features if "vehicle" in p))
+    style_of = {}
+    for k, vid in enumerate(vehicle_ids):
+        rgb = _PALETTE[k % len(_PALETTE)]
+        _style(doc, f"path-{k}", _kml_color(rgb, 0xC0), 2)
+        _style(doc, f"imaging-{k}", _kml_color(rgb), 5)
+        style_of[vid] = k
+    folders: dict[str, etree._Element] = {}
+    titles = {
+        "field": "Field",
+        "nofly": "No-fly zones",
+        "cell": "Cells",
+        "lane": "Lanes",
+        "path": "Flight paths",
+        "imaging": "Imaging legs",
+    }
+    for props, geom in features:
+        role = props["role"]
+        if role not in folders:
+            folders[role] = _sub(doc, "Folder")
+            _sub(folders[role], "name", titles[role])
+        mark = _sub(folders[role], "Placemark")
+        if "vehicle" in props:
+            _sub(mark, "name", f"vehicle {props['vehicle']} {role}")
+            _sub(mark, "styleUrl", f"#{role}-{style_of[props['vehicle']]}")
+        else:
+            _sub(mark, "name", f"{role} {props['index']}" if "index" in props else role)
+            _sub(mark, "styleUrl", f"#{role}")
+        data = _sub(mark, "ExtendedData")
+        for key, value in props.items():
+            d = _sub(data, "Data")
+            d.set("name", key)
+            _sub(d, "value", str(value))
+        _kml_geometry(mark, geom)
+    return etree.tostring(kml, xml_declaration=True, encoding="UTF-8", pretty_print=True).decode(
+        "utf-8"
+    )
