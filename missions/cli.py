@@ -12,18 +12,11 @@ from collections.abc import Sequence
 from geo.errors import InputError
 from geo.job import LocalJob
 from geo.read import load
+from missions.errors import MissionError
 from planner.errors import PlanningError
 
-
-def _user_errors() -> tuple[type[Exception], ...]:
-    errors: list[type[Exception]] = [InputError, PlanningError]
-    try:
-        from missions.errors import MissionError
-
-        errors.append(MissionError)
-    except ImportError:  # pragma: no cover - missions.errors lands with the missions issue
-        pass
-    return tuple(errors)
+# Everything a user can cause; the CLI reports these on one line with exit status 2.
+USER_ERRORS = (InputError, PlanningError, MissionError)
 
 
 def _field_report(job: LocalJob, i: int) -> dict:
@@ -102,7 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except _user_errors() as e:
+    except USER_ERRORS as e:
         print(f"swathwing: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
