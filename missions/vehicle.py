@@ -1,0 +1,133 @@
+"""The aircraft side of a mission: turn radius and every knob of the mission builder."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from numbers import Real
+
+from missions.errors import MissionError
+from planner.path import Pose
+
+G = 9.80665  # standard gravity, m/s^2
+MAX_BANK_DEG = 60.0  # beyond this a small fixed wing loses too much lift margin to hold height
+# PX4 refuses a takeoff item below NAV_ACC_RAD + 1 m (FeasibilityChecker::checkTakeoff);
+# NAV_ACC_RAD is 10 m by default.
+MIN_TAKEOFF_ALT_M = 11.0
+ENDS = ("land", "rtl")
+
+
+def _finite(value: float) -> bool:
+    return isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _positive(name: str, value: float) -> None:
+    if not _finite(value) or value <= 0:
+        raise MissionError(f"{name} must be a number > 0, got {value!r}")
+
+
+def turn_radius(airspeed_ms: float, bank_deg: float, wind_ms: float = 0.0) -> float:
+    """Minimum turn radius R = (V + w)^2 / (g tan(bank)), in metres.
+
+    The wind margin w enters as ground speed: downwind, a turn at airspeed V and bank phi is
+    flown at up to V + w over the ground, and the ground track is what must fit the field.
+    """
+    _positive("airspeed", airspeed_ms)
+    if not _finite(bank_deg) or not 0.0 < bank_deg <= MAX_BANK_DEG:
+        raise MissionError(f"bank must be in (0, {MAX_BANK_DEG:g}] degrees, got {bank_deg!r}")
+    if not _finite(wind_ms) or wind_ms < 0:
+        raise MissionError(f"wind must be a number >= 0, got {wind_ms!r}")
+    return (airspeed_ms + wind_ms) ** 2 / (G * math.tan(math.radians(bank_deg)))
+
+
+@dataclass(frozen=True)
+class MissionSettings:
+    """Everything the mission builder needs besides the route; validated on creation.
+
+    Altitudes are metres above home (MAV_FRAME_GLOBAL_RELATIVE_ALT). `landing` is a pose in the
+    job's local frame (x, y metres, heading of the landing run in radians CCW from east); None
+    lands at the launch point into the launch heading (a launch into the wind lands into it).
+    """
+
+    altitude_m: float = 120.0  # survey altitude: transects, lead-ins, run-outs and turns
+    transit_altitude_m: float | None = None  # launch transit and landing transit; None: survey
+    takeoff_altitude_m: float | None = None  # takeoff clearance altitude; None: survey altitude
+    takeoff_pitch_deg: float = 15.0  # NAV_TAKEOFF param1 (QGC's fixed-wing default)
+    # The takeoff waypoint lies ahead on the launch heading where a climb at this angle reaches
+    # the clearance altitude: PX4 climbs along the line from the launch point to it.
+    takeoff_climb_deg: float = 10.0
+    airspeed_ms: float = 15.0  # DO_CHANGE_SPEED after takeoff
+    trigger_distance_m: float | None = None  # camera trigger distance; required to build
+    switch_distance_m: float = 25.0  # PX4 runs a waypoint's items this far before it
+    turn_step_deg: float = 60.0  # delta: arcs become circumscribed polygons of this step
+    end: str = "land"  # 'land' (DO_LAND_START, loiter, land) or 'rtl' (MIS_TKO_LAND_REQ = 0)
+    loiter_radius_m: float = 80.0  # NAV_LOITER_TO_ALT orbit of the landing pattern
+    approach_altitude_m: float = 30.0  # altitude of that orbit, where the final glide starts
+    glide_slope_deg: float = 5.0  # final approach; at most FW_LND_ANG (+0.1) or PX4 refuses
+    landing: Pose | None = None
+    photos_in_turns: bool = False  # keep the camera on from the first transect to the last
+    max_items: int = 500  # mission size PX4 boards are built with (1000 on some, SITL 10000)
+
+    def __post_init__(self) -> None:
+        _positive("altitude_m", self.altitude_m)
+        if self.transit_altitude_m is not None:
+            _positive("transit_altitude_m", self.transit_altitude_m)
+        tko = self.clearance_altitude
+        if not _finite(tko) or tko <= MIN_TAKEOFF_ALT_M:
+            raise MissionError(
+                f"takeoff_altitude_m (default altitude_m) must be > {MIN_TAKEOFF_ALT_M:g} m "
+                f"(PX4 refuses a takeoff below NAV_ACC_RAD + 1 m), got {tko!r}"
+            )
+        if not _finite(self.takeoff_pitch_deg) or not 0 < self.takeoff_pitch_deg <= 45:
+            raise MissionError(
+                f"takeoff_pitch_deg must be in (0, 45], got {self.takeoff_pitch_deg!r}"
+            )
+        if not _finite(self.takeoff_climb_deg) or not 0 < self.takeoff_climb_deg <= 45:
+            raise MissionError(
+                f"takeoff_climb_deg must be in (0, 45], got {self.takeoff_climb_deg!r}"
+            )
+        _positive("airspeed_ms", self.airspeed_ms)
+        if self.trigger_distance_m is not None:
+            _positive("trigger_distance_m", self.trigger_distance_m)
+        if not _finite(self.switch_distance_m) or self.switch_distance_m < 0:
+            raise MissionError(
+                f"switch_distance_m must be a number >= 0, got {self.switch_distance_m!r}"
+            )
+        if not _finite(self.turn_step_deg) or not 0 < self.turn_step_deg <= 90:
+            raise MissionError(f"turn_step_deg must be in (0, 90], got {self.turn_step_deg!r}")
+        if self.end not in ENDS:
+            raise MissionError(f"end must be one of {', '.join(ENDS)}, got {self.end!r}")
+        _positive("loiter_radius_m", self.loiter_radius_m)
+        _positive("approach_altitude_m", self.approach_altitude_m)
+        if not _finite(self.glide_slope_deg) or not 0 < self.glide_slope_deg <= 30:
+            raise MissionError(f"glide_slope_deg must be in (0, 30], got {self.glide_slope_deg!r}")
+        if self.landing is not None and (
+            len(self.landing) != 3 or not all(_finite(v) for v in self.landing)
+        ):
+            raise MissionError(f"landing must be (x, y, heading) numbers, got {self.landing!r}")
+        if (
+            not isinstance(self.max_items, int)
+            or isinstance(self.max_items, bool)
+            or self.max_items < 1
+        ):
+            raise MissionError(f"max_items must be an integer >= 1, got {self.max_items!r}")
+
+    @property
+    def transit_altitude(self) -> float:
+        """Altitude of the launch and landing transits."""
+        return self.altitude_m if self.transit_altitude_m is None else self.transit_altitude_m
+
+    @property
+    def clearance_altitude(self) -> float:
+        """Altitude of the takeoff item."""
+        return self.altitude_m if self.takeoff_altitude_m is None else self.takeoff_altitude_m
+
+    @property
+    def turn_step(self) -> float:
+        """Turn polygon step delta in radians."""
+        return math.radians(self.turn_step_deg)
+
+    @property
+    def approach_distance(self) -> float:
+        """Length of the final glide, approach altitude / tan(glide slope)."""
+        return self.approach_altitude_m / math.tan(math.radians(self.glide_slope_deg))
