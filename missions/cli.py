@@ -12,8 +12,13 @@ from collections.abc import Sequence
 from geo.errors import InputError
 from geo.job import LocalJob
 from geo.read import load
+from geo.validate import check_coordinate
+from missions.camera import PRESETS, preset
 from missions.errors import MissionError
+from missions.run import plan_job, write_outputs
+from missions.vehicle import MissionSettings, turn_radius
 from planner.errors import PlanningError
+from planner.plan import STRATEGIES, PlanOptions
 
 # Everything a user can cause; the CLI reports these on one line with exit status 2.
 USER_ERRORS = (InputError, PlanningError, MissionError)
@@ -68,6 +73,115 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _latlon(text: str, what: str, heading: bool) -> tuple[float, float, float | None]:
+    parts = text.split(",")
+    if len(parts) not in ((2, 3) if heading else (2,)):
+        form = "LAT,LON[,HEADING]" if heading else "LAT,LON"
+        raise InputError(f"{what} '{text}': expected {form} in degrees")
+    try:
+        vals = [float(v) for v in parts]
+    except ValueError:
+        raise InputError(f"{what} '{text}': not numbers") from None
+    check_coordinate(vals[1], vals[0], f"{what} '{text}'")
+    return vals[0], vals[1], vals[2] if len(vals) == 3 else None
+
+
+def _settings_from(args: argparse.Namespace, job: LocalJob) -> tuple[PlanOptions, MissionSettings]:
+    """Plan options and mission settings from flags, field properties and defaults."""
+    props = job.field_properties[0]
+    altitude = args.altitude
+    trigger = args.trigger_distance
+    if args.camera:
+        cam = preset(args.camera).plan(
+            altitude_m=None if args.gsd else (altitude or 120.0),
+            gsd_cm=args.gsd,
+            front_overlap=args.front_overlap,
+            side_overlap=args.side_overlap,
+        )
+        altitude = cam.altitude_m
+        spacing = args.spacing or cam.lane_spacing_m
+        trigger = trigger or cam.trigger_distance_m
+    elif args.gsd or args.front_overlap is not None or args.side_overlap is not None:
+        raise MissionError("--gsd, --front-overlap and --side-overlap need --camera")
+    else:
+        spacing = args.spacing or props.get("lane_spacing_m")
+    if spacing is None:
+        raise MissionError(
+            "no lane spacing: give --spacing M or --camera NAME (the field has no lane_spacing_m)"
+        )
+    if args.turn_radius is not None:
+        radius = args.turn_radius
+    elif args.airspeed is not None or args.bank is not None or args.wind:
+        radius = turn_radius(args.airspeed or 15.0, args.bank or 30.0, args.wind or 0.0)
+    else:
+        radius = props.get("turn_radius_m") or turn_radius(15.0, 30.0)
+    # a 3:2 sensor in landscape with equal front and side overlap triggers every 2/3 lane
+    trigger = trigger or float(spacing) * 2.0 / 3.0
+    landing = None
+    if args.landing:
+        lat, lon, hd = _latlon(args.landing, "--landing", True)
+        x, y = job.frame.to_local([lon], [lat])
+        heading = math.radians(90.0 - hd) if hd is not None else None
+        landing = (float(x[0]), float(y[0]), heading)
+    settings = MissionSettings(
+        altitude_m=altitude or 120.0,
+        transit_altitude_m=args.transit_altitude,
+        airspeed_ms=args.airspeed or 15.0,
+        trigger_distance_m=trigger,
+        switch_distance_m=args.switch_distance,
+        turn_step_deg=args.turn_step,
+        end=args.end,
+        glide_slope_deg=args.glide_slope,
+        photos_in_turns=args.photos_in_turns,
+        max_items=args.max_items,
+        landing=None if landing is None or landing[2] is None else landing,
+    )
+    options = PlanOptions(
+        spacing=float(spacing),
+        turn_radius=float(radius),
+        lead_in=args.lead_in,
+        run_out=args.lead_in,
+        strategy=args.strategy,
+        min_lane_length=settings.switch_distance_m,
+    )
+    return options, settings
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    """Plan missions for the job and write them to the output directory."""
+    job = load(args.files)
+    options, settings = _settings_from(args, job)
+    launches = []
+    for text in args.launch:
+        lat, lon, hd = _latlon(text, "--launch", True)
+        x, y = job.frame.to_local([lon], [lat])
+        launches.append((float(x[0]), float(y[0]), None if hd is None else math.radians(90.0 - hd)))
+    plan = plan_job(job, options, settings, launches, vehicles=args.vehicles)
+    info = write_outputs(plan, args.output)
+    if args.json:
+        print(json.dumps(info, indent=1))
+    else:
+        _print_summary(info, args.output)
+    return 0
+
+
+def _print_summary(info: dict, out: str) -> None:
+    print(
+        f"{info['strategy']}: {info['cells']} cells, lane spacing {info['lane_spacing_m']:g} m, "
+        f"turn radius {info['turn_radius_m']:g} m, "
+        f"coverage {100 * info['coverage_fraction']:.2f} %, "
+        f"planned in {info['runtime_s']:.2f} s"
+    )
+    for v in info["vehicles"]:
+        files = ", ".join(s["plan"] for s in v["sorties"])
+        print(
+            f"vehicle {v['id']}: {v['transects']} transects, {v['turns']} turns, "
+            f"{v['path_length_m'] / 1000:.2f} km, {v['flight_time_s'] / 60:.1f} min, "
+            f"{v['photos']} photos, {v['items']} items -> {files}"
+        )
+    print(f"written to {out}/")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     ap = argparse.ArgumentParser(
@@ -86,6 +200,105 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("files", nargs="+", metavar="FILE", help=".geojson/.json, .kml, .plan or .wkt")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.set_defaults(func=cmd_inspect)
+
+    p = sub.add_parser(
+        "plan",
+        help="plan survey missions and write .plan, .waypoints, GeoJSON, KML and summary.json",
+        description="Plan minimum-turn coverage of the fields and write one PX4 fixed-wing "
+        "mission per vehicle (split into sorties when over --max-items).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("files", nargs="+", metavar="FILE", help=".geojson/.json, .kml, .plan or .wkt")
+    p.add_argument("-o", "--output", default="out", metavar="DIR", help="output directory")
+    g = p.add_argument_group("lanes and camera")
+    g.add_argument(
+        "--spacing",
+        type=float,
+        metavar="M",
+        help="lane spacing in metres (default: from --camera, else the field's lane_spacing_m)",
+    )
+    g.add_argument("--camera", metavar="NAME", help="camera preset: " + ", ".join(PRESETS))
+    g.add_argument("--gsd", type=float, metavar="CM", help="target ground sample distance (cm/px)")
+    g.add_argument("--front-overlap", type=float, metavar="P", help="front overlap %% (70)")
+    g.add_argument("--side-overlap", type=float, metavar="P", help="side overlap %% (70)")
+    g.add_argument(
+        "--trigger-distance",
+        type=float,
+        metavar="M",
+        help="camera trigger distance (default: from --camera, else 2/3 of the lane spacing)",
+    )
+    g.add_argument(
+        "--altitude", type=float, metavar="M", help="survey altitude above home (default 120)"
+    )
+    g.add_argument("--transit-altitude", type=float, metavar="M", help="launch/landing transits")
+    g = p.add_argument_group("aircraft")
+    g.add_argument(
+        "--turn-radius",
+        type=float,
+        metavar="M",
+        help="minimum turn radius (default: from --airspeed/--bank/--wind, else the field's "
+        "turn_radius_m, else 15 m/s at 30 degrees bank)",
+    )
+    g.add_argument("--airspeed", type=float, metavar="M/S", help="survey airspeed (15)")
+    g.add_argument("--bank", type=float, metavar="DEG", help="maximum bank angle (30)")
+    g.add_argument("--wind", type=float, metavar="M/S", help="wind margin for the turn radius (0)")
+    g = p.add_argument_group("mission")
+    g.add_argument("--vehicles", type=int, default=1, metavar="N", help="vehicles in the team")
+    g.add_argument(
+        "--launch",
+        action="append",
+        default=[],
+        metavar="LAT,LON[,HEADING]",
+        help="launch point (heading in degrees clockwise from north); repeat per vehicle; "
+        "overrides the files' launch points",
+    )
+    g.add_argument("--strategy", choices=STRATEGIES, default="min-turn", help="lane layout")
+    g.add_argument(
+        "--lead-in",
+        type=float,
+        default=30.0,
+        metavar="M",
+        help="straight before and after every transect",
+    )
+    g.add_argument(
+        "--switch-distance",
+        type=float,
+        default=25.0,
+        metavar="M",
+        help="how far before a waypoint PX4 runs the items after it (camera on/off placement)",
+    )
+    g.add_argument(
+        "--turn-step",
+        type=float,
+        default=60.0,
+        metavar="DEG",
+        help="turns are flown as waypoints on the circumscribed polygon of their arcs, one "
+        "vertex per DEG of turn",
+    )
+    g.add_argument(
+        "--end",
+        choices=("land", "rtl"),
+        default="land",
+        help="'land': landing pattern back at the launch point (PX4 fixed wing requires a "
+        "landing by default, MIS_TKO_LAND_REQ = 2); 'rtl': return to launch, only for "
+        "vehicles with MIS_TKO_LAND_REQ = 0",
+    )
+    g.add_argument(
+        "--landing",
+        metavar="LAT,LON,HEADING",
+        help="landing point and direction (default: the launch point, into the launch heading)",
+    )
+    g.add_argument("--glide-slope", type=float, default=5.0, metavar="DEG", help="final approach")
+    g.add_argument(
+        "--max-items",
+        type=int,
+        default=500,
+        metavar="N",
+        help="mission size of the autopilot (500 on most PX4 boards, 1000 on some)",
+    )
+    g.add_argument("--photos-in-turns", action="store_true", help="keep the camera on in turns")
+    p.add_argument("--json", action="store_true", help="also print summary.json on stdout")
+    p.set_defaults(func=cmd_plan)
     return ap
 
 

@@ -1,0 +1,103 @@
+"""The DESIGN.md rules, checked on mission items with the project's own geometry."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from shapely import LineString, Polygon
+from shapely.ops import unary_union
+
+from geo.frame import LocalFrame
+from missions.geometry import (
+    fillet_violations,
+    imaging_in_fillets,
+    imaging_spans,
+    mission_polyline,
+    span_polyline,
+)
+from missions.item import DO_SET_CAM_TRIGG_DIST, NAV_LAND, NAV_TAKEOFF, MissionItem
+
+
+def check_missions(
+    missions: Sequence[Sequence[MissionItem]],
+    frame: LocalFrame,
+    fields: Sequence[Polygon],
+    spacing: float,
+    radius: float,
+    *,
+    nofly: Sequence[Polygon] = (),
+    switch: float = 25.0,
+) -> dict:
+    """Coverage, imaging over holes, no-fly intrusion, fillets and landing of every mission.
+
+    The camera is modelled as PX4 executes it: items after waypoint k take effect `switch`
+    metres before k (the per-leg model of DESIGN.md).
+    """
+    area = unary_union(list(fields))
+    holes = unary_union([Polygon(r) for f in fields for r in f.interiors])
+    zones = unary_union(list(nofly)) if nofly else None
+    footprints, per = [], []
+    hole_m = nofly_m = 0.0
+    for items in missions:
+        pts, camera = mission_polyline(items, frame)
+        spans = imaging_spans(pts, camera, switch, cascade=False)
+        lines = [LineString(span_polyline(pts, s0, s1)) for s0, s1 in spans]
+        footprints.extend(ln.buffer(spacing / 2, cap_style="flat") for ln in lines)
+        if not holes.is_empty:
+            hole_m += sum(ln.intersection(holes).length for ln in lines)
+        path = LineString(pts) if len(pts) > 1 else None
+        if zones is not None and path is not None:
+            nofly_m += path.intersection(zones).length
+        cmds = [it.command for it in items]
+        per.append(
+            {
+                "items": len(items),
+                "takeoffs": cmds.count(NAV_TAKEOFF),
+                "landing": NAV_LAND in cmds,
+                "transects": len(spans),
+                "path_length_m": float(path.length) if path is not None else 0.0,
+                "imaging_length_m": float(sum(ln.length for ln in lines)),
+                "fillet_violations": len(fillet_violations(pts, radius)),
+                "curved_imaging_legs": len(imaging_in_fillets(pts, spans, radius)),
+            }
+        )
+    covered = unary_union(footprints).intersection(area).area if footprints else 0.0
+    return {
+        "coverage_fraction": covered / area.area,
+        "hole_imaging_m": hole_m,
+        "nofly_m": nofly_m,
+        "missions": per,
+    }
+
+
+def violations(report: dict, min_coverage: float = 0.995, landing: bool = True) -> list[str]:
+    """The rules a checked set of missions breaks, as short sentences (empty: all pass)."""
+    out = []
+    if report["coverage_fraction"] < min_coverage:
+        out.append(f"coverage {report['coverage_fraction']:.4f} < {min_coverage}")
+    if report["hole_imaging_m"] > 0.5:
+        out.append(f"{report['hole_imaging_m']:.1f} m imaged over holes")
+    if report["nofly_m"] > 0.0:
+        out.append(f"{report['nofly_m']:.1f} m flown inside no-fly zones")
+    for k, m in enumerate(report["missions"]):
+        for key in ("fillet_violations", "curved_imaging_legs"):
+            if m[key]:
+                out.append(f"mission {k}: {m[key]} {key.replace('_', ' ')}")
+        if landing and not m["landing"]:
+            out.append(f"mission {k}: no landing")
+        if m["takeoffs"] != 1:
+            out.append(f"mission {k}: {m['takeoffs']} takeoffs")
+    return out
+
+
+def photo_count(items: Sequence[MissionItem], frame: LocalFrame, switch: float) -> int:
+    """Photos a mission takes: one at each camera start, then one per trigger distance."""
+    pts, camera = mission_polyline(items, frame)
+    spans = imaging_spans(pts, camera, switch, cascade=False)
+    trig = [
+        it.params[0] for it in items if it.command == DO_SET_CAM_TRIGG_DIST and it.params[0] > 0
+    ]
+    if not spans or not trig:
+        return 0
+    return int(sum(np.floor((s1 - s0) / trig[0]) + 1 for s0, s1 in spans))

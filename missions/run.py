@@ -1,0 +1,223 @@
+"""`swathwing plan` end to end: a local job -> routes -> missions -> files and a summary."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from shapely.geometry import Polygon
+from shapely.ops import unary_union
+
+from geo.job import LocalJob
+from missions.atomic import OutputDir
+from missions.build import build_sorties, landing_pattern, takeoff_pose
+from missions.check import check_missions, photo_count
+from missions.errors import MissionError
+from missions.formats import plan_geojson, plan_kml, write_plan, write_waypoints
+from missions.geometry import imaging_spans, mission_polyline, span_polyline
+from missions.item import MissionItem
+from missions.vehicle import MissionSettings
+from planner.path import Pose
+from planner.plan import Coverage, PlanOptions, plan_coverage
+from planner.route import Route
+
+
+@dataclass(frozen=True)
+class VehiclePlan:
+    """One vehicle's route and the missions (sorties) that fly it."""
+
+    id: int
+    launch: Pose
+    launch_source: str
+    route: Route
+    sorties: tuple[tuple[MissionItem, ...], ...]
+
+    def files(self, suffix: str) -> list[str]:
+        """File names of this vehicle's missions with this suffix."""
+        if len(self.sorties) == 1:
+            return [f"vehicle-{self.id}{suffix}"]
+        return [f"vehicle-{self.id}-sortie-{j + 1}{suffix}" for j in range(len(self.sorties))]
+
+
+@dataclass(frozen=True)
+class JobPlan:
+    """Everything `swathwing plan` produces for a job."""
+
+    job: LocalJob
+    options: PlanOptions
+    settings: MissionSettings
+    cover: Coverage
+    vehicles: tuple[VehiclePlan, ...]
+    check: dict
+    runtime_s: float
+
+
+def resolve_launches(
+    job: LocalJob, given: Sequence[tuple[float, float, float | None]], n: int
+) -> list[tuple[Pose, str]]:
+    """Launch poses (local) for n vehicles, and where each came from.
+
+    `given` are (x, y, heading or None) from the command line; they win over the files' launch
+    points. A missing heading points the takeoff at the field's centroid; a vehicle without a
+    launch point of its own launches from the first one, or from the field's nearest corner.
+    """
+    field = unary_union(list(job.fields))
+    c = field.centroid
+    points = [(x, y, h, "--launch") for x, y, h in given] or [
+        (q.x, q.y, q.heading, f"field file ({q.id or 'launch'})") for q in job.launches
+    ]
+    if not points:
+        minx, miny = field.bounds[:2]
+        corner = min(
+            (np.hypot(x - minx, y - miny), x, y) for x, y in field.convex_hull.exterior.coords
+        )
+        points = [(corner[1], corner[2], None, "none given: field's south-west corner")]
+    out = []
+    for k in range(n):
+        x, y, h, src = (
+            points[k] if k < len(points) else (*points[0][:3], points[0][3] + " (shared)")
+        )
+        if h is None:
+            h = math.atan2(c.y - y, c.x - x) if (c.x, c.y) != (x, y) else 0.0
+            src += ", heading towards the field"
+        out.append(((float(x), float(y), float(h)), src))
+    return out
+
+
+def plan_job(
+    job: LocalJob,
+    options: PlanOptions,
+    settings: MissionSettings,
+    launches: Sequence[tuple[float, float, float | None]] = (),
+    vehicles: int = 1,
+) -> JobPlan:
+    """Plan the job: routes, missions and the project's own checks of them."""
+    t0 = time.perf_counter()
+    if vehicles != 1:
+        raise MissionError(
+            f"--vehicles {vehicles}: team planning is not available yet; plan with --vehicles 1"
+        )
+    ((launch, source),) = resolve_launches(job, launches, 1)
+    start = takeoff_pose(launch, settings)
+    centroid = unary_union(list(job.fields)).centroid
+    end = (
+        landing_pattern(launch, settings, came_from=(centroid.x, centroid.y)).entry
+        if settings.end == "land"
+        else None
+    )
+    cover, route = plan_coverage(job.fields, start, options, nofly=job.nofly, end=end)
+    sorties = build_sorties(route, job.frame, settings, launch, nofly=list(job.nofly) or None)
+    vp = VehiclePlan(1, launch, source, route, tuple(sorties))
+    check = check_missions(
+        sorties,
+        job.frame,
+        job.fields,
+        options.spacing,
+        options.turn_radius,
+        nofly=job.nofly,
+        switch=settings.switch_distance_m,
+    )
+    return JobPlan(job, options, settings, cover, (vp,), check, time.perf_counter() - t0)
+
+
+def summary(plan: JobPlan) -> dict:
+    """summary.json: the job's figures and one entry per vehicle."""
+    settings, opts = plan.settings, plan.options
+    vehicles = []
+    for v, checked in zip(plan.vehicles, _per_vehicle(plan), strict=True):
+        length = sum(m["path_length_m"] for m in checked)
+        imaging = sum(m["imaging_length_m"] for m in checked)
+        files = v.files(".plan")
+        vehicles.append(
+            {
+                "id": v.id,
+                "plan": files[0],
+                "sorties": [
+                    {"plan": f, "items": m["items"], "path_length_m": round(m["path_length_m"], 1)}
+                    for f, m in zip(files, checked, strict=True)
+                ],
+                "launch": {"source": v.launch_source},
+                "transects": len(v.route.transects),
+                "turns": max(0, len(v.route.transects) - 1),
+                "path_length_m": round(length, 1),
+                "imaging_length_m": round(imaging, 1),
+                "flight_time_s": round(length / settings.airspeed_ms, 1),
+                "photos": sum(
+                    photo_count(s, plan.job.frame, settings.switch_distance_m) for s in v.sorties
+                ),
+                "items": sum(m["items"] for m in checked),
+            }
+        )
+    return {
+        "strategy": opts.strategy,
+        "lane_spacing_m": opts.spacing,
+        "turn_radius_m": round(opts.turn_radius, 3),
+        "altitude_m": settings.altitude_m,
+        "trigger_distance_m": settings.trigger_distance_m,
+        "cells": len(plan.cover.cells),
+        "sum_min_altitude_m": round(plan.cover.msa, 1),
+        "coverage_fraction": round(plan.check["coverage_fraction"], 5),
+        "hole_imaging_m": round(plan.check["hole_imaging_m"], 2),
+        "nofly_m": round(plan.check["nofly_m"], 2),
+        "runtime_s": round(plan.runtime_s, 3),
+        "vehicles": vehicles,
+    }
+
+
+def _per_vehicle(plan: JobPlan) -> list[list[dict]]:
+    out, k = [], 0
+    for v in plan.vehicles:
+        out.append(plan.check["missions"][k : k + len(v.sorties)])
+        k += len(v.sorties)
+    return out
+
+
+def write_outputs(plan: JobPlan, out_dir: str | Path) -> dict:
+    """Write every file of the plan into out_dir atomically; returns the summary."""
+    job, frame = plan.job, plan.job.frame
+    nofly_ll = [
+        [tuple(reversed(c)) for c in frame.geometry_to_geo(z).exterior.coords] for z in job.nofly
+    ]
+    info = summary(plan)
+    geo_vehicles = []
+    with OutputDir(out_dir) as stage:
+        for v in plan.vehicles:
+            home_lon, home_lat = frame.to_geo(np.array([v.launch[0]]), np.array([v.launch[1]]))
+            home = (float(home_lat[0]), float(home_lon[0]), 0.0)
+            files = zip(v.sorties, v.files(".plan"), v.files(".waypoints"), strict=True)
+            for j, (items, pf, wf) in enumerate(files):
+                write_plan(
+                    stage / pf,
+                    items,
+                    home=home,
+                    cruise_speed=plan.settings.airspeed_ms,
+                    nofly_polygons=nofly_ll,
+                )
+                write_waypoints(stage / wf, items, home)
+                pts, camera = mission_polyline(items, frame)
+                spans = imaging_spans(pts, camera, plan.settings.switch_distance_m, cascade=False)
+                geo_vehicles.append(
+                    {
+                        "id": v.id if len(v.sorties) == 1 else f"{v.id}.{j + 1}",
+                        "path": pts,
+                        "imaging": [span_polyline(pts, s0, s1) for s0, s1 in spans],
+                    }
+                )
+        lanes = [(t.entry, t.exit) for v in plan.vehicles for t in v.route.transects]
+        field = unary_union(list(job.fields))
+        kw = dict(
+            cells=plan.cover.cells,
+            lanes=lanes,
+            vehicles=geo_vehicles,
+            nofly=job.nofly,
+            field=field if isinstance(field, Polygon) else None,
+        )
+        (stage / "plan.geojson").write_text(json.dumps(plan_geojson(frame, **kw)))
+        (stage / "plan.kml").write_text(plan_kml(frame, **kw))
+        (stage / "summary.json").write_text(json.dumps(info, indent=1) + "\n")
+    return info
