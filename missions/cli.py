@@ -18,7 +18,7 @@ from missions.errors import MissionError
 from missions.run import plan_job, write_outputs
 from missions.vehicle import MissionSettings, turn_radius
 from planner.errors import PlanningError
-from planner.plan import STRATEGIES, PlanOptions
+from planner.plan import STRATEGIES, TOUR_SOLVERS, PlanOptions
 
 # Everything a user can cause; the CLI reports these on one line with exit status 2.
 USER_ERRORS = (InputError, PlanningError, MissionError)
@@ -142,6 +142,7 @@ def _settings_from(args: argparse.Namespace, job: LocalJob) -> tuple[PlanOptions
         lead_in=args.lead_in,
         run_out=args.lead_in,
         strategy=args.strategy,
+        tour_solver=args.tour_solver,
         min_lane_length=settings.switch_distance_m,
     )
     return options, settings
@@ -252,7 +253,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="launch point (heading in degrees clockwise from north); repeat per vehicle; "
         "overrides the files' launch points",
     )
-    g.add_argument("--strategy", choices=STRATEGIES, default="min-turn", help="lane layout")
+    g.add_argument(
+        "--strategy",
+        choices=STRATEGIES,
+        default="min-turn",
+        help="min-turn: minimum-altitude decomposition (or one direction where that flies fewer "
+        "lanes); boustrophedon: the whole field in the one direction with fewest lanes",
+    )
+    g.add_argument(
+        "--tour-solver",
+        choices=TOUR_SOLVERS,
+        default="local",
+        help="local: our seeded search, same output every run; fast-tsp: about 0.5 %% shorter "
+        "transitions, but runs may differ",
+    )
     g.add_argument(
         "--lead-in",
         type=float,

@@ -15,6 +15,7 @@ from shapely.ops import unary_union
 from planner.altitude import altitude
 from planner.coverage import coverage_fraction, length_over
 from planner.decompose import decompose
+from planner.detour import NoFlyMap
 from planner.errors import PlanningError
 from planner.path import Pose
 from planner.route import Route
@@ -23,6 +24,9 @@ from planner.tolerance import LENGTH_EPS
 from planner.tour import plan_route
 
 STRATEGIES = ("min-turn", "boustrophedon")
+TOUR_SOLVERS = ("local", "fast-tsp")
+# lead-ins and run-outs end this far (m) from a no-fly zone
+NOFLY_MARGIN = 1.0
 
 
 @dataclass(frozen=True)
@@ -38,7 +42,11 @@ class PlanOptions:
     # Lanes shorter than this are lengthened past the field edge (or dropped where a hole or a
     # no-fly zone is in the way): PX4 cannot switch a camera on and off within a shorter leg.
     min_lane_length: float = 0.0
-    time_budget_s: float = 1.0  # tour solver budget
+    # 'local': our own seeded tour search, byte-for-byte reproducible (the default);
+    # 'fast-tsp': fast_tsp then our polish, about 0.5 % shorter transitions, not reproducible
+    # (fast_tsp's random generator cannot be seeded)
+    tour_solver: str = "local"
+    tour_time_s: float = 1.0  # fast_tsp's budget
 
     def __post_init__(self) -> None:
         for name in ("spacing", "turn_radius"):
@@ -49,6 +57,10 @@ class PlanOptions:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise PlanningError(f"{name.replace('_', ' ')} must be >= 0, got {v}")
+        if self.tour_solver not in TOUR_SOLVERS:
+            raise PlanningError(
+                f"unknown tour solver '{self.tour_solver}' (expected {', '.join(TOUR_SOLVERS)})"
+            )
         if self.strategy not in STRATEGIES:
             raise PlanningError(
                 f"unknown strategy '{self.strategy}' (expected {', '.join(STRATEGIES)})"
@@ -64,8 +76,21 @@ class Coverage:
     msa: float  # sum over cells of min altitudes (decomposition) or the baseline's altitude
 
 
-def lanes_for(fields: Sequence[Polygon], options: PlanOptions) -> Coverage:
-    """Cells and sweep lanes covering every field with the chosen strategy."""
+def _flown(lanes: Sequence[Lane]) -> tuple[int, float]:
+    """How a lane set ranks: fewer lanes (turns) first, then less lane length."""
+    return len(lanes), round(sum(ln.length for ln in lanes), 3)
+
+
+def lanes_for(
+    fields: Sequence[Polygon], options: PlanOptions, nofly: Sequence[Polygon] = ()
+) -> Coverage:
+    """Cells and sweep lanes covering every field with the chosen strategy.
+
+    min-turn takes the minimum-altitude decomposition's lanes, unless the whole field swept in
+    one direction (the baseline) is flown with fewer lanes: the sum of altitudes is the thesis's
+    proxy for turns, the lane count is the turns themselves.
+    """
+    keep_out = unary_union(list(nofly)) if nofly else None
     cells: list[Polygon] = []
     lanes: list[Lane] = []
     msa = 0.0
@@ -73,21 +98,68 @@ def lanes_for(fields: Sequence[Polygon], options: PlanOptions) -> Coverage:
         base = len(cells)
         if options.strategy == "min-turn":
             dec = decompose(field)
-            field_lanes = sweep(field, dec.cells, dec.thetas, options.spacing)
-            cells.extend(dec.cells)
-            msa += dec.msa
+            best = (
+                dec.cells,
+                sweep(field, dec.cells, dec.thetas, options.spacing, keep_out=keep_out),
+                dec.msa,
+            )
+            theta, whole = single_direction_sweep(field, options.spacing, keep_out=keep_out)
+            if _flown(whole) < _flown(best[1]):
+                best = ((field,), whole, altitude(field, theta))
+            field_cells, field_lanes, field_msa = best
         else:
-            theta, field_lanes = single_direction_sweep(field, options.spacing)
-            cells.append(field)
-            msa += altitude(field, theta)
+            theta, field_lanes = single_direction_sweep(field, options.spacing, keep_out=keep_out)
+            field_cells, field_msa = (field,), altitude(field, theta)
+        cells.extend(field_cells)
+        msa += field_msa
         lanes.extend(replace(ln, cell=ln.cell + base) for ln in field_lanes)
     return Coverage(tuple(cells), tuple(lanes), msa)
 
 
-def lengthen_short_lanes(
-    lanes: Sequence[Lane], min_length: float, keep_out: BaseGeometry
+def clear_straights(
+    lanes: Sequence[Lane], zones: BaseGeometry, straight: float
 ) -> tuple[Lane, ...]:
-    """Lanes at least `min_length` long: short ones grow at both ends, or at the free one."""
+    """Lanes shortened so that `straight` metres beyond either end stay out of `zones`."""
+    if zones.is_empty:
+        return tuple(lanes)
+    out = []
+    for ln in lanes:
+        a, b = np.asarray(ln.a, dtype=float), np.asarray(ln.b, dtype=float)
+        length = float(np.hypot(*(b - a)))
+        if length < LENGTH_EPS:
+            continue
+        u = (b - a) / length
+        s0, s1 = 0.0, length
+        for sign, end in ((1.0, b), (-1.0, a)):
+            ext = LineString([end, end + sign * straight * u])
+            hit = ext.intersection(zones)
+            if hit.is_empty:
+                continue
+            # distance from this end to the zone along the line; pull the lane back by the rest
+            d = min(float(np.hypot(*(np.asarray(c) - end))) for c in _coords(hit))
+            pull = straight - d + NOFLY_MARGIN
+            if sign > 0:
+                s1 -= pull
+            else:
+                s0 += pull
+        if s1 - s0 > LENGTH_EPS:
+            a2, b2 = a + s0 * u, a + s1 * u
+            out.append(replace(ln, a=(float(a2[0]), float(a2[1])), b=(float(b2[0]), float(b2[1]))))
+    return tuple(out)
+
+
+def lengthen_short_lanes(
+    lanes: Sequence[Lane],
+    min_length: float,
+    holes: BaseGeometry,
+    zones: BaseGeometry,
+    straight: float,
+) -> tuple[Lane, ...]:
+    """Lanes at least `min_length` long: short ones grow at both ends or at the free one.
+
+    A grown lane may not cross a hole, nor its straights (`straight` beyond each end) a no-fly
+    zone; a short lane that cannot grow either way is dropped.
+    """
     out = []
     for ln in lanes:
         a, b = np.asarray(ln.a, dtype=float), np.asarray(ln.b, dtype=float)
@@ -95,16 +167,27 @@ def lengthen_short_lanes(
         if length >= min_length:
             out.append(ln)
             continue
-        u = (b - a) / length if length > 0 else np.array([-math.sin(ln.theta), math.cos(ln.theta)])
+        u = (
+            (b - a) / length
+            if length > LENGTH_EPS
+            else np.array([-math.sin(ln.theta), math.cos(ln.theta)])
+        )
         grow = min_length - length
         for back, ahead in ((grow / 2, grow / 2), (0.0, grow), (grow, 0.0)):
             a2, b2 = a - back * u, b + ahead * u
-            if keep_out.is_empty or LineString([a2, b2]).intersection(keep_out).length < LENGTH_EPS:
-                out.append(
-                    replace(ln, a=(float(a2[0]), float(a2[1])), b=(float(b2[0]), float(b2[1])))
-                )
-                break
+            if LineString([a2, b2]).intersection(holes).length > LENGTH_EPS:
+                continue
+            flown = LineString([a2 - straight * u, b2 + straight * u])
+            if not zones.is_empty and flown.intersects(zones):
+                continue
+            out.append(replace(ln, a=(float(a2[0]), float(a2[1])), b=(float(b2[0]), float(b2[1]))))
+            break
     return tuple(out)
+
+
+def _coords(geom: BaseGeometry) -> list[tuple[float, float]]:
+    parts = getattr(geom, "geoms", [geom])
+    return [c for g in parts for c in g.coords]
 
 
 def plan_coverage(
@@ -117,20 +200,17 @@ def plan_coverage(
 ) -> tuple[Coverage, Route]:
     """The lanes over every field and a route flying them from `start` (to `end`)."""
     t0 = time.perf_counter()
-    cover = lanes_for(fields, options)
+    cover = lanes_for(fields, options, nofly)
     holes = unary_union([Polygon(r) for f in fields for r in f.interiors])
+    zones = unary_union(list(nofly))
+    straight = max(options.lead_in, options.run_out)
+    lanes = clear_straights(cover.lanes, zones, straight)
     if options.min_lane_length > 0:
-        keep_out = unary_union([holes, *nofly])
-        cover = replace(
-            cover, lanes=lengthen_short_lanes(cover.lanes, options.min_lane_length, keep_out)
-        )
+        lanes = lengthen_short_lanes(lanes, options.min_lane_length, holes, zones, straight)
+    cover = replace(cover, lanes=lanes)
     if not cover.lanes:
         raise PlanningError("no lane fits in the field at this lane spacing")
-    zones = None
-    if nofly:
-        from planner.detour import NoFlyMap
-
-        zones = NoFlyMap(list(nofly), options.turn_radius)
+    nofly_map = NoFlyMap(list(nofly), options.turn_radius) if nofly else None
     route = plan_route(
         cover.lanes,
         start,
@@ -139,8 +219,8 @@ def plan_coverage(
         run_out=options.run_out,
         end=end,
         c2=options.c2,
-        nofly=zones,
-        time_budget_s=options.time_budget_s,
+        nofly=nofly_map,
+        time_budget_s=options.tour_time_s if options.tour_solver == "fast-tsp" else 0.0,
     )
     area = unary_union(list(fields))
     metrics = dict(route.metrics)

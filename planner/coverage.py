@@ -1,0 +1,72 @@
+"""Coverage checks for lanes: imaged footprint, covered fraction of a field, length over a region.
+
+A lane images a strip of width `spacing` centred on it (half each side) with flat ends, the
+footprint rule of DESIGN.md ("What done means"). Lanes are given as `Lane`-like objects (with
+`.a` and `.b`), as pairs of points, or as an array of shape (K, 2, 2).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
+
+from planner.tolerance import LENGTH_EPS
+
+Point = tuple[float, float]
+Lanes = Iterable[Any] | np.ndarray
+
+
+def lane_segments(lanes: Lanes) -> np.ndarray:
+    """Lanes as a float array of shape (K, 2, 2): K segments of two (x, y) points."""
+    if isinstance(lanes, np.ndarray):
+        arr = np.asarray(lanes, dtype=float)
+    else:
+        rows = [(ln.a, ln.b) if hasattr(ln, "a") else ln for ln in lanes]
+        arr = np.asarray(rows, dtype=float) if rows else np.empty((0, 2, 2))
+    if arr.size == 0:
+        return np.empty((0, 2, 2))
+    if arr.ndim != 3 or arr.shape[1:] != (2, 2):
+        raise ValueError(f"lanes must have shape (K, 2, 2), got {arr.shape}")
+    return arr
+
+
+def _lines(lanes: Lanes) -> np.ndarray:
+    """Lanes as an array of shapely LineStrings."""
+    return shapely.linestrings(lane_segments(lanes))
+
+
+def lane_footprint(lanes: Lanes, spacing: float) -> BaseGeometry:
+    """Union of the lanes each widened by spacing/2 on both sides, flat ends."""
+    lines = _lines(lanes)
+    if len(lines) == 0:
+        return Polygon()
+    strips = shapely.buffer(lines, spacing / 2.0, cap_style="flat")
+    # A fixed-precision union: the floating one (GEOS 3.14) silently dropped a whole strip
+    # from ~100 nearly parallel, slightly overlapping ones; snapping to 1e-6 m is exact enough.
+    return shapely.union_all(strips, grid_size=LENGTH_EPS)
+
+
+def coverage_fraction(field: Polygon, lanes: Lanes, spacing: float) -> float:
+    """Fraction of the field's area (its holes excluded) inside the lanes' footprint."""
+    area = field.area
+    if area <= 0.0:
+        return 1.0
+    covered = shapely.intersection(lane_footprint(lanes, spacing), field, grid_size=LENGTH_EPS).area
+    return float(min(1.0, covered / area))
+
+
+def length_over(lanes: Lanes, region: BaseGeometry) -> float:
+    """Total length of the lanes inside `region` (its boundary included, as a reviewer counts)."""
+    lines = _lines(lanes)
+    if len(lines) == 0 or region.is_empty:
+        return 0.0
+    shapely.prepare(region)
+    hit = shapely.intersects(lines, region)
+    if not hit.any():
+        return 0.0
+    return float(shapely.length(shapely.intersection(lines[hit], region)).sum())

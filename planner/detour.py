@@ -1,0 +1,479 @@
+"""Transitions that keep out of no-fly zones: the plain Dubins path when it is clear, else a detour.
+
+Terms (m is `NoFlyMap.margin`):
+
+- A path is *clear* when its polyline (straights exact, arcs sampled so that a chord strays at
+  most m/10 from its arc) keeps more than m from every zone; the flown path then keeps more
+  than 0.9 m. Both end poses must themselves be more than m from every zone.
+- A *detour* is found on a visibility graph over the convex vertices of the zones inflated by
+  `clearance + m` (so that turning circles fit between route and zone), shortest routes first,
+  and flown as a chain of Dubins paths through poses at the route's vertices (heading along the
+  route's next leg, else the bisector of its two legs). Every leg must be clear; when no chain
+  is, the clearance grows (x1.5, x2, x3).
+
+`detour_lengths` screens a whole Dubins length matrix: a sound distance bound clears most
+pairs at once, a piecewise test of the arcs and straights clears most of the rest, and only the
+remainder is sampled and, if it enters a zone, replaced by the detour length.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from shapely.geometry import MultiPolygon, Polygon
+from shapely.geometry.base import BaseGeometry
+
+from planner.dubins import dubins_pair_parts, dubins_path, dubins_paths
+from planner.errors import PlanningError
+from planner.path import Pose, Segment, Straight, path_length
+
+DEFAULT_MARGIN = 1.0  # metres
+# Clearance multipliers tried in turn when no chain of clear legs is found.
+_CLEARANCE_STEPS = (1.0, 1.5, 2.0, 3.0)
+# Sampled arcs may stray this fraction of the margin inside their chords.
+_SAGITTA = 0.1
+# Polygonal routes (the best first/last vertex pairs) flown per clearance level.
+_ROUTES = 3
+# Buffer arcs in 45-degree steps: few graph vertices, corners cut by 8 % of the inflation.
+_QUAD_SEGS = 2
+# Fractions of the inflation distance: the inflated outline is simplified by at most this...
+_SIMPLIFY = 0.05
+# ...and graph edges are tested against it shrunk by this, so edges along it stay visible.
+_SHRINK = 1e-3
+# Samples per turning circle for the per-pose arc screening of `detour_lengths`.
+_CIRCLE_SAMPLES = 720
+# Rows of the length matrix screened at once (bounds temporary memory).
+_SCREEN_ROWS = 512
+
+
+@dataclass(frozen=True)
+class _Graph:
+    """Visibility graph of one inflation level."""
+
+    obstacle: BaseGeometry  # zones inflated by clearance + margin (prepared)
+    blocker: BaseGeometry  # the obstacle shrunk a hair (prepared): only crossing edges hit it
+    vertices: np.ndarray  # (V, 2) convex vertices of the obstacle
+    dist: np.ndarray  # (V, V) shortest route lengths, inf where none
+    nxt: np.ndarray  # (V, V) next vertex on that route, -1 where none
+
+
+@dataclass(frozen=True, eq=False)
+class NoFlyMap:
+    """No-fly zones (local metres) with the derived geometry that detours need; build once."""
+
+    zones: tuple[Polygon, ...]
+    radius: float
+    clearance: float | None = None  # inflation beyond the margin; None means the turn radius
+    margin: float = DEFAULT_MARGIN
+    union: BaseGeometry = field(init=False, repr=False)
+    inflated: BaseGeometry = field(init=False, repr=False)
+    _core: BaseGeometry = field(init=False, repr=False)
+    _graphs: dict = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not (self.radius > 0 and math.isfinite(self.radius)):
+            raise PlanningError(f"turn radius must be a positive number of metres: {self.radius}")
+        if not (self.margin > 0 and math.isfinite(self.margin)):
+            raise PlanningError(f"no-fly margin must be a positive number of metres: {self.margin}")
+        clearance = self.radius if self.clearance is None else float(self.clearance)
+        if not (clearance >= 0 and math.isfinite(clearance)):
+            raise PlanningError(f"no-fly clearance must be >= 0 metres: {self.clearance}")
+        polygons: list[Polygon] = []
+        for i, zone in enumerate(self.zones):
+            if not isinstance(zone, Polygon | MultiPolygon):
+                raise PlanningError(f"no-fly zone {i} is a {zone.geom_type}, not a polygon")
+            if not zone.is_valid:
+                reason = shapely.is_valid_reason(zone)
+                raise PlanningError(f"no-fly zone {i} is not a valid polygon: {reason}")
+            if zone.is_empty or zone.area <= 0:
+                raise PlanningError(f"no-fly zone {i} has no area")
+            polygons.extend(zone.geoms if isinstance(zone, MultiPolygon) else [zone])
+        union = shapely.union_all(polygons)
+        shapely.prepare(union)
+        core = union.buffer(0.5 * self.margin)
+        shapely.prepare(core)
+        sets = object.__setattr__
+        sets(self, "zones", tuple(polygons))
+        sets(self, "clearance", clearance)
+        sets(self, "union", union)
+        sets(self, "_core", core)
+        sets(self, "_graphs", {})
+        sets(self, "inflated", self._graph(0).obstacle if polygons else union)
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Distance from each point (K, 2) to the nearest zone (inf without zones)."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        if not self.zones:
+            return np.full(len(points), np.inf)
+        return shapely.distance(shapely.points(points), self.union)
+
+    def _graph(self, level: int) -> _Graph:
+        """The visibility graph of clearance level `level`, built on first use."""
+        if level not in self._graphs:
+            self._graphs[level] = _build_graph(
+                self.union, self.clearance * _CLEARANCE_STEPS[level] + self.margin
+            )
+        return self._graphs[level]
+
+
+def _build_graph(union: BaseGeometry, inflate: float) -> _Graph:
+    """Inflate the zones, keep the convex vertices, connect the mutually visible ones."""
+    obstacle = union.buffer(inflate, quad_segs=_QUAD_SEGS).simplify(_SIMPLIFY * inflate)
+    obstacle = shapely.orient_polygons(obstacle)  # exteriors CCW, holes CW: inside on the left
+    blocker = obstacle.buffer(-_SHRINK * inflate)
+    shapely.prepare(obstacle)
+    shapely.prepare(blocker)
+    vertices = []
+    polygons = obstacle.geoms if isinstance(obstacle, MultiPolygon) else [obstacle]
+    for poly in polygons:
+        for ring in (poly.exterior, *poly.interiors):
+            v = np.asarray(ring.coords)[:-1]
+            prev, nxt = np.roll(v, 1, axis=0), np.roll(v, -1, axis=0)
+            a, b = v - prev, nxt - v
+            # Shortest routes only bend round corners where the obstacle is convex.
+            vertices.append(v[a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0] > 0])
+    verts = np.vstack(vertices) if vertices else np.empty((0, 2))
+    n = len(verts)
+    dist = np.full((n, n), np.inf)
+    i, j = np.triu_indices(n, 1)
+    if len(i):
+        lines = shapely.linestrings(np.stack((verts[i], verts[j]), axis=1))
+        seen = ~shapely.intersects(blocker, lines)
+        w = np.hypot(*(verts[j[seen]] - verts[i[seen]]).T)
+        dist[i[seen], j[seen]] = w
+        dist[j[seen], i[seen]] = w
+    np.fill_diagonal(dist, 0.0)
+    nxt = np.where(np.isfinite(dist), np.arange(n)[None, :], -1)
+    for k in range(n):  # Floyd-Warshall: V is small (tens to a few hundred)
+        via = dist[:, k, None] + dist[None, k, :]
+        better = via < dist
+        dist = np.where(better, via, dist)
+        nxt = np.where(better, nxt[:, k, None], nxt)
+    return _Graph(obstacle, blocker, verts, dist, nxt)
+
+
+def _polyline(path: tuple[Segment, ...], start: tuple[float, float], step: float) -> np.ndarray:
+    """The path as points (k, 2): straights by their ends, arcs every `step` radians at most."""
+    points = [np.asarray([start, start], dtype=float)]  # twice: a linestring needs two
+    for s in path:
+        if isinstance(s, Straight):
+            points.append(np.asarray([s.start, s.end]))
+        else:
+            n = max(1, math.ceil(abs(s.sweep) / step))
+            a = s.start_angle + np.linspace(0.0, s.sweep, n + 1)
+            points.append(
+                np.column_stack(
+                    (s.center[0] + s.radius * np.cos(a), s.center[1] + s.radius * np.sin(a))
+                )
+            )
+    return np.vstack(points)
+
+
+class _Planner:
+    """Detour search for one map and radius, with caches shared by many queries."""
+
+    def __init__(self, nofly: NoFlyMap, radius: float) -> None:
+        if not (radius > 0 and math.isfinite(radius)):
+            raise PlanningError(f"turn radius must be a positive number of metres: {radius}")
+        self.nofly = nofly
+        self.radius = float(radius)
+        m = nofly.margin
+        # Arc sampling step so that chords stray at most _SAGITTA * margin from the arcs.
+        self.step = 2.0 * math.acos(max(-1.0, 1.0 - _SAGITTA * m / self.radius))
+        self._visible: dict = {}
+        self._legs: dict = {}
+
+    # --- checks -------------------------------------------------------------------------------
+
+    def clear_many(self, paths: list[tuple[Segment, ...]], starts: list) -> np.ndarray:
+        """Which paths are clear (see the module docstring)."""
+        if not self.nofly.zones:
+            return np.ones(len(paths), dtype=bool)
+        polys = [_polyline(p, s, self.step) for p, s in zip(paths, starts, strict=True)]
+        counts = np.fromiter((len(p) for p in polys), dtype=np.intp, count=len(polys))
+        lines = shapely.linestrings(
+            np.vstack(polys), indices=np.repeat(np.arange(len(polys)), counts)
+        )
+        return ~shapely.dwithin(lines, self.nofly.union, self.nofly.margin)
+
+    def clear(self, path: tuple[Segment, ...], start: Pose) -> bool:
+        """Whether one path is clear."""
+        return bool(self.clear_many([path], [start[:2]])[0])
+
+    def check_endpoint(self, q: Pose, name: str) -> None:
+        """Raise PlanningError if the pose is inside or within the margin of a zone."""
+        if not self.nofly.zones:
+            return
+        point = shapely.Point(q[0], q[1])
+        d = shapely.distance(point, np.asarray(self.nofly.zones, dtype=object))
+        k = int(np.argmin(d))
+        if d[k] <= self.nofly.margin:
+            where = "inside" if d[k] == 0 else f"{d[k]:.2f} m from"
+            raise PlanningError(
+                f"{name} ({q[0]:.1f}, {q[1]:.1f}) is {where} no-fly zone {k}; transitions must "
+                f"keep more than the {self.nofly.margin:g} m margin from every zone"
+            )
+
+    # --- search -------------------------------------------------------------------------------
+
+    def plan(self, q0: Pose, q1: Pose, plain_known_blocked: bool = False) -> tuple[Segment, ...]:
+        """The shortest clear transition found from q0 to q1."""
+        q0 = tuple(float(v) for v in q0)
+        q1 = tuple(float(v) for v in q1)
+        self.check_endpoint(q0, "start pose")
+        self.check_endpoint(q1, "end pose")
+        words = dubins_paths(q0, q1, self.radius)
+        if not plain_known_blocked and self.clear(words[0], q0):
+            return words[0]
+        # Another word (turning the other way, a loop) may be clear and short.
+        ok = self.clear_many(list(words[1:]), [q0[:2]] * (len(words) - 1))
+        direct = next((w for w, good in zip(words[1:], ok, strict=True) if good), None)
+        limit = path_length(direct) if direct is not None else math.inf
+        for level in range(len(_CLEARANCE_STEPS)):
+            found = self.detour(q0, q1, level, limit)
+            if found is not None:
+                return found
+            if direct is not None:
+                break  # larger clearances only make longer detours
+        if direct is not None:
+            return direct
+        raise PlanningError(
+            f"no safe transition from ({q0[0]:.1f}, {q0[1]:.1f}) to ({q1[0]:.1f}, {q1[1]:.1f}) "
+            f"around the no-fly zones with turn radius {self.radius:g} m (clearances "
+            f"{', '.join(f'{self.nofly.clearance * s:g}' for s in _CLEARANCE_STEPS)} m tried)"
+        )
+
+    def visible(self, level: int, graph: _Graph, p: tuple[float, float]) -> np.ndarray:
+        """Straight-line distance from p to each graph vertex it sees, inf for the others."""
+        key = (level, p)
+        if key not in self._visible:
+            verts = graph.vertices
+            # A point inside the inflated zones (a pose near a zone) may leave through the band
+            # as long as it keeps out of the zones proper; the legs are checked anyway.
+            inside = graph.obstacle.contains(shapely.Point(p))
+            blocker = self.nofly._core if inside else graph.blocker
+            lines = shapely.linestrings(np.stack((np.broadcast_to(p, verts.shape), verts), axis=1))
+            seen = ~shapely.intersects(blocker, lines) if len(verts) else np.zeros(0, bool)
+            d = np.hypot(verts[:, 0] - p[0], verts[:, 1] - p[1])
+            self._visible[key] = np.where(seen, d, np.inf)
+        return self._visible[key]
+
+    def detour(self, q0: Pose, q1: Pose, level: int, limit: float) -> tuple[Segment, ...] | None:
+        """The shortest clear chain (shorter than `limit`) over the best routes of one level."""
+        graph = self.nofly._graph(level)
+        if len(graph.vertices) == 0:
+            return None
+        a, b = q0[:2], q1[:2]
+        total = self.visible(level, graph, a)[:, None] + graph.dist
+        total = total + self.visible(level, graph, b)[None, :]
+        flat = total.ravel()
+        k = min(_ROUTES, len(flat))
+        top = np.argpartition(flat, k - 1)[:k]
+        best, best_len = None, limit
+        for idx in top[np.lexsort((top, flat[top]))]:
+            if not flat[idx] < best_len:
+                break  # a chain through the points is never shorter than its polygon
+            u, v = divmod(int(idx), len(graph.vertices))
+            route = [u]
+            while route[-1] != v:
+                route.append(int(graph.nxt[route[-1], v]))
+            points = [a, *(tuple(graph.vertices[k]) for k in route), b]
+            chain = self.fly(q0, q1, points)
+            if chain is not None and path_length(chain) < best_len:
+                best, best_len = chain, path_length(chain)
+        return best
+
+    def fly(self, q0: Pose, q1: Pose, points: list) -> tuple[Segment, ...] | None:
+        """A clear chain of Dubins legs from q0 through poses at `points[1:-1]` to q1."""
+        pts = np.asarray(points, dtype=float)
+        legs = np.diff(pts, axis=0)
+        ahead = np.arctan2(legs[:, 1], legs[:, 0])
+        # Heading along the next leg keeps each turn on the outside of a convex corner; the
+        # bisector splits the turn between the two legs when that fails.
+        unit = legs / np.maximum(np.hypot(legs[:, 0], legs[:, 1]), 1e-300)[:, None]
+        bis = unit[:-1] + unit[1:]
+        bisector = np.where(
+            np.hypot(bis[:, 0], bis[:, 1]) > 1e-9, np.arctan2(bis[:, 1], bis[:, 0]), ahead[1:]
+        )
+        for headings in (ahead[1:], bisector):
+            poses = [
+                q0,
+                *(
+                    (float(x), float(y), float(h))
+                    for (x, y), h in zip(pts[1:-1], headings, strict=True)
+                ),
+                q1,
+            ]
+            chain = self.chain(poses)
+            if chain is not None:
+                return chain
+        return None
+
+    def chain(self, poses: list[Pose]) -> tuple[Segment, ...] | None:
+        """Clear legs through `poses`, skipping ahead as far as a single clear leg reaches."""
+        out: list[Segment] = []
+        i, n = 0, len(poses)
+        while i < n - 1:
+            leg = self.leg(poses[i], poses[i + 1], every_word=True)
+            if leg is None:
+                return None
+            j = i + 1
+            while j < n - 1:
+                longer = self.leg(poses[i], poses[j + 1], every_word=False)
+                if longer is None:
+                    break
+                leg, j = longer, j + 1
+            out.extend(leg)
+            i = j
+        return tuple(out)
+
+    def leg(self, p: Pose, q: Pose, every_word: bool) -> tuple[Segment, ...] | None:
+        """The shortest clear Dubins path p -> q (of every word, or the shortest word only)."""
+        key = (p, q, every_word)
+        if key not in self._legs:
+            words = dubins_paths(p, q, self.radius)
+            words = words if every_word else words[:1]
+            ok = self.clear_many(list(words), [p[:2]] * len(words))
+            self._legs[key] = next((w for w, good in zip(words, ok, strict=True) if good), None)
+        return self._legs[key]
+
+    # --- screening ----------------------------------------------------------------------------
+
+    def safe_sweeps(self, q: np.ndarray, forward: bool) -> np.ndarray:
+        """(K, 2) sweep [right, left] that an arc from (forward) or into q can make and be clear.
+
+        Samples each turning circle; an arc is proven clear when every sample within its sweep
+        (and the next one) is farther than margin + sample gap / 2 + sagitta from the zones,
+        so that the sampled polyline of the exact check keeps more than the margin.
+        """
+        r, m = self.radius, self.nofly.margin
+        out = np.full((len(q), 2), 2.0 * math.pi)
+        n = _CIRCLE_SAMPLES
+        delta = 2.0 * math.pi / n
+        need = m + 0.5 * r * delta + _SAGITTA * m
+        for side, sign in ((0, -1.0), (1, 1.0)):  # right turns clockwise, left anticlockwise
+            # An arc into q is an arc out of the reversed pose on the other circle.
+            heading = q[:, 2] if forward else q[:, 2] + math.pi
+            turn = sign if forward else -sign
+            cx = q[:, 0] - turn * r * np.sin(heading)
+            cy = q[:, 1] + turn * r * np.cos(heading)
+            near = self.nofly.distance(np.column_stack((cx, cy))) <= r + need
+            if not near.any():
+                continue
+            start = heading[near] - turn * 0.5 * math.pi
+            theta = np.arange(n + 1) * delta
+            ang = start[:, None] + turn * theta[None, :]
+            pts = np.stack((cx[near, None] + r * np.cos(ang), cy[near, None] + r * np.sin(ang)), -1)
+            d = self.nofly.distance(pts.reshape(-1, 2)).reshape(pts.shape[:2])
+            bad = d <= need
+            first_bad = np.where(bad.any(axis=1), bad.argmax(axis=1), n + 1)
+            out[near, side] = np.where(first_bad > n, 2.0 * math.pi, (first_bad - 1) * delta)
+        return out
+
+
+def _poses(q: np.ndarray, name: str) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    if q.ndim != 2 or q.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (n, 3) of (x, y, heading), got {q.shape}")
+    return q
+
+
+def safe_transition(q0: Pose, q1: Pose, radius: float, nofly: NoFlyMap) -> tuple[Segment, ...]:
+    """A flyable path q0 -> q1 that keeps out of every no-fly zone (plain Dubins if clear)."""
+    return _Planner(nofly, radius).plan(q0, q1)
+
+
+def transition_length(q0: Pose, q1: Pose, radius: float, nofly: NoFlyMap) -> float:
+    """Length of `safe_transition(q0, q1, radius, nofly)`."""
+    return path_length(safe_transition(q0, q1, radius, nofly))
+
+
+def detour_lengths(
+    q0s: np.ndarray, q1s: np.ndarray, radius: float, nofly: NoFlyMap, lengths: np.ndarray
+) -> np.ndarray:
+    """`lengths` (the Dubins matrix q0s x q1s) with every pair that would enter a zone detoured.
+
+    Returns a new (N, M) array: entries whose plain path is clear are kept, the others are the
+    `transition_length`; pairs with no safe transition are inf. Raises PlanningError if a pose
+    lies inside or within the margin of a zone.
+
+    Screening, cheapest first, each step sound (it never clears a path the exact check rejects):
+    1. Every point p of a path of length L from a to b has |pa| + |pb| <= L (the path is inside
+       that ellipse, and so is its sampled polyline: the ellipse is convex), hence
+       dist(p, zones) >= (d(a) + d(b) - L) / 2. Pairs with d(a) + d(b) - L > 2 margin are clear.
+    2. The rest are split into their pieces: an end arc is clear if its sweep is within the
+       pose's sampled safe sweep (`_Planner.safe_sweeps`), a straight if shapely says so, a
+       middle arc if its whole circle is clear.
+    3. The remainder is sampled and checked exactly, and detoured if it enters a zone.
+    """
+    q0s, q1s = _poses(q0s, "q0s"), _poses(q1s, "q1s")
+    out = np.array(lengths, dtype=float, copy=True)
+    if out.shape != (len(q0s), len(q1s)):
+        raise ValueError(f"lengths must have shape {(len(q0s), len(q1s))}, got {out.shape}")
+    planner = _Planner(nofly, radius)
+    if not nofly.zones or out.size == 0:
+        return out
+    ii, jj = _screen(planner, q0s, q1s, out)
+
+    # 3. Exact check of what is left; detour what enters a zone.
+    for s in range(0, len(ii), 4096):
+        rows, cols = ii[s : s + 4096], jj[s : s + 4096]
+        starts = [tuple(q0s[i]) for i in rows]
+        ends = [tuple(q1s[j]) for j in cols]
+        paths = [dubins_path(a, b, planner.radius) for a, b in zip(starts, ends, strict=True)]
+        clear = planner.clear_many(paths, [a[:2] for a in starts])
+        for n in np.flatnonzero(~clear):
+            try:
+                path = planner.plan(starts[n], ends[n], plain_known_blocked=True)
+                out[rows[n], cols[n]] = path_length(path)
+            except PlanningError:
+                out[rows[n], cols[n]] = np.inf
+    return out
+
+
+def _screen(
+    planner: _Planner, q0s: np.ndarray, q1s: np.ndarray, lengths: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of the pairs that screening steps 1 and 2 could not prove clear."""
+    nofly, m = planner.nofly, planner.nofly.margin
+    d0 = nofly.distance(q0s[:, :2])
+    d1 = nofly.distance(q1s[:, :2])
+    for name, q, d in (("q0s", q0s, d0), ("q1s", q1s, d1)):
+        bad = np.flatnonzero(d <= m)
+        if len(bad):
+            planner.check_endpoint(tuple(q[bad[0]]), f"{name}[{bad[0]}]")
+
+    # 1. The ellipse bound, a few rows at a time.
+    rows, cols = [np.empty(0, np.intp)], [np.empty(0, np.intp)]
+    for s in range(0, len(q0s), _SCREEN_ROWS):
+        block = d0[s : s + _SCREEN_ROWS, None] + d1[None, :] - lengths[s : s + _SCREEN_ROWS]
+        i, j = np.nonzero(block <= 2.0 * m)
+        rows.append(i + s)
+        cols.append(j)
+    ii, jj = np.concatenate(rows), np.concatenate(cols)
+    if len(ii) == 0:
+        return ii, jj
+
+    # 2. Piecewise: end arcs against per-pose safe sweeps, straights, middle circles.
+    safe0 = planner.safe_sweeps(q0s, forward=True)
+    safe1 = planner.safe_sweeps(q1s, forward=False)
+    unproven = []
+    for s in range(0, len(ii), 1 << 16):
+        i, j = ii[s : s + (1 << 16)], jj[s : s + (1 << 16)]
+        parts = dubins_pair_parts(q0s[i], q1s[j], planner.radius)
+        ok = parts.first_sweep <= safe0[i, parts.first_left.astype(int)]
+        ok &= parts.last_sweep <= safe1[j, parts.last_left.astype(int)]
+        csc = ~np.isnan(parts.straight[:, 0, 0])
+        sel = np.flatnonzero(ok & csc)
+        if len(sel):
+            lines = shapely.linestrings(parts.straight[sel])
+            ok[sel] = ~shapely.dwithin(lines, nofly.union, m)
+        sel = np.flatnonzero(ok & ~csc)
+        if len(sel):
+            ok[sel] = nofly.distance(parts.middle[sel]) - planner.radius > m
+        unproven.append(np.flatnonzero(~ok) + s)
+    rest = np.concatenate(unproven)
+    return ii[rest], jj[rest]

@@ -1,0 +1,834 @@
+"""Parallel sweep lanes per cell (the thesis's line decomposition), with coverage to the edges.
+
+A cell's direction `theta` is the direction along which its width (altitude) is measured; its
+lanes run perpendicular to it (heading theta + pi/2) and each images a strip of width `spacing`.
+Working in the frame rotated by -theta, a point has an offset s (across lanes) and a position t
+(along lanes): lanes are vertical segments s = c, t0 <= t <= t1.
+
+Beyond the thesis:
+- the strips of a cell tile its whole offset range (first and last strip flush with its
+  extremes, spacing at most d) and every lane runs over the full projection of (cell ∩ its
+  tile), so edges and corners are imaged too; lanes may reach past the field edge for that,
+  never past their tile's projection;
+- lanes never cross a hole: they are split there and stop HOLE_CLEARANCE short of it; a lane
+  running along a hole edge is moved a fraction of a metre instead of being lost;
+- a cell's spare overlap goes where its lanes stop at slanted hole edges (they leave
+  triangles unimaged beside their ends);
+- cells with the same direction share an offset grid where that costs no extra lane, so that
+  collinear pieces merge across cuts into one lane (fewer turns);
+- what holes still leave unimaged is patched, most area per lane first, with lanes in the
+  cell's direction or along hole edges, until COVERAGE_TARGET of the cells is imaged.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
+
+from planner.coverage import lane_footprint
+from planner.errors import PlanningError
+from planner.tolerance import AREA_EPS, LENGTH_EPS
+
+Point = tuple[float, float]
+
+# A cell at most this much wider than k strips gets k lanes: projected fields have "straight"
+# edges off by about 1e-4 m, and a lane more for a 1 cm sliver would be absurd.
+WIDTH_SLACK = 0.01
+# Cells whose directions differ by less than this (radians) are swept as one direction, so
+# that their lanes can share a grid and merge; 1e-4 rad moves a lane 0.1 m over a kilometre.
+DIRECTION_TOL = 1e-4
+# A lane piece shorter than this costs a whole turn for at most MIN_PIECE * spacing of area.
+MIN_PIECE = 1.0
+# Collinear pieces closer than this are flown as one: the short gap is cheaper than a turn.
+MERGE_GAP = 1.0
+# Lanes stop this far short of holes, so that rounding waypoints to 1e-7 degrees (about 1 cm)
+# cannot push an imaging leg into a hole.
+HOLE_CLEARANCE = 0.05
+# Patch lanes are added until this fraction of the cells (holes excluded) is imaged; the
+# 0.2 % margin over the 99.5 % rule is for what the mission layer loses in flight (each
+# 0.1 % more costs about 4 lanes on a 15-hole bench field).
+COVERAGE_TARGET = 0.997
+# Uncovered pieces smaller than this fraction of spacing² are not worth two turns of a patch
+# (on small fields: 5 % of the uncovered area the target allows).
+PATCH_MIN_AREA_FRACTION = 0.05
+# Offset shifts (m) tried for a lane cut by a hole, at most _NUDGE_MAX * spacing.
+_NUDGES = (0.1, 0.25, 0.5, 1.0, 2.0)
+_NUDGE_MAX = 0.05
+# Uncovered pieces thinner than twice this are slivers (e.g. the hole clearance): cut them off.
+_SLIVER = 0.25
+# Hole edges nearly parallel to the lanes leave long thin triangles, but a cell's own extent
+# bounds them: cap the slope the offset fitting sees.
+_SLOPE_CAP = 10.0
+_PATCH_ROUNDS = 2
+_PATCH_CANDIDATES = 5
+# Runners-up of the fast single-direction search that are re-ranked with the full sweep.
+_BASELINE_RERANK = 5
+
+
+@dataclass(frozen=True)
+class Lane:
+    """One straight imaging lane from `a` to `b`, swept for cell `cell` in direction `theta`."""
+
+    a: Point
+    b: Point
+    cell: int
+    theta: float
+
+    @property
+    def length(self) -> float:
+        """Length in metres."""
+        return math.hypot(self.b[0] - self.a[0], self.b[1] - self.a[1])
+
+
+# ---------------------------------------------------------------------------------------------
+# frame
+
+
+def _to_frame(geom: BaseGeometry, theta: float) -> BaseGeometry:
+    """The geometry in the (s, t) frame of direction theta."""
+    c, s = math.cos(theta), math.sin(theta)
+
+    def rot(xy: np.ndarray) -> np.ndarray:
+        return np.column_stack((xy[:, 0] * c + xy[:, 1] * s, -xy[:, 0] * s + xy[:, 1] * c))
+
+    return shapely.transform(geom, rot)
+
+
+def _from_frame(s: float, t: float, theta: float) -> Point:
+    """The (x, y) point at offset s and position t in the frame of direction theta."""
+    c, n = math.cos(theta), math.sin(theta)
+    return (s * c - t * n, s * n + t * c)
+
+
+def _lane_count(width: float, spacing: float) -> int:
+    """Strips of width `spacing` needed across `width` (a width of about k strips needs k)."""
+    return max(1, math.ceil((width - WIDTH_SLACK) / spacing))
+
+
+# ---------------------------------------------------------------------------------------------
+# offsets: where the lanes of a cell go across it
+
+
+@dataclass(frozen=True)
+class _Tiling:
+    """Lane offsets `centres` of a cell and the tile [lo, hi] of the offset range each covers."""
+
+    centres: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    keys: tuple[tuple, ...]
+
+
+def _own_tiling(s_min: float, s_max: float, spacing: float, key: tuple) -> _Tiling:
+    """Lanes flush with both extremes (first/last strip edge on them), spaced at most `spacing`."""
+    w = s_max - s_min
+    n = _lane_count(w, spacing)
+    if n == 1:
+        centres = np.array([(s_min + s_max) / 2.0])
+    else:
+        centres = s_min + spacing / 2.0 + np.arange(n) * ((w - spacing) / (n - 1))
+    mids = (centres[1:] + centres[:-1]) / 2.0
+    # The outer tiles reach past the extremes: nothing is there, and this avoids slivers.
+    lo = np.concatenate(([s_min - spacing], mids))
+    hi = np.concatenate((mids, [s_max + spacing]))
+    return _Tiling(centres, lo, hi, tuple((*key, i) for i in range(n)))
+
+
+def _fitted_tiling(
+    s_min: float,
+    s_max: float,
+    spacing: float,
+    key: tuple,
+    w_minus: np.ndarray,
+    w_plus: np.ndarray,
+) -> _Tiling:
+    """Like `_own_tiling`, with the spare overlap moved to where lanes stop at slanted holes.
+
+    A lane cut short by a hole edge at slope k (dt/ds) leaves a triangle of about |k|/2 * h²
+    unimaged beside its end, h being how far its tile reaches on that side beyond what the
+    neighbouring strip covers. `w_minus`/`w_plus` hold those |k|/2 per lane and side. With y
+    the part of each gap (and of both ends) beyond half a strip, minimise sum(W * y²) for the
+    fixed total the cell's width leaves: water-filling, y = min(d/2, mu / 2W).
+    """
+    d = spacing
+    w = s_max - s_min
+    n = len(w_plus)
+    weights = np.concatenate(([w_minus[0]], w_plus[:-1] + w_minus[1:], [w_plus[-1]]))
+    total = w - (n - 1) * d / 2.0
+    if n == 1 or total >= (n + 1) * d / 2.0 or not weights.any():
+        return _own_tiling(s_min, s_max, d, key)
+    # A little weight everywhere spreads the rest of the slack evenly, as the plain tiling does.
+    weights = weights + 1e-6 + 1e-3 * weights.max()
+    lo_mu, hi_mu = 0.0, float(weights.max() * d)
+    for _ in range(60):
+        mu = (lo_mu + hi_mu) / 2.0
+        if np.minimum(d / 2.0, mu / (2.0 * weights)).sum() < total:
+            lo_mu = mu
+        else:
+            hi_mu = mu
+    y = np.minimum(d / 2.0, hi_mu / (2.0 * weights))
+    y *= total / y.sum()
+    centres = s_min + y[0] + np.concatenate(([0.0], np.cumsum(d / 2.0 + y[1:-1])))
+    mids = (centres[1:] + centres[:-1]) / 2.0
+    lo = np.concatenate(([s_min - d], mids))
+    hi = np.concatenate((mids, [s_max + d]))
+    return _Tiling(centres, lo, hi, tuple((*key, i) for i in range(n)))
+
+
+def _phase_window(s_min: float, s_max: float, spacing: float) -> tuple[float, float]:
+    """Grid phases g (lanes at g + k*spacing) that cover [s_min, s_max] with no extra lane.
+
+    Returned as an arc (start mod spacing, length). Within it every lane centre also lies in
+    [s_min, s_max], so no lane of the cell runs entirely outside it (over a neighbour's hole).
+    """
+    d = spacing
+    n = _lane_count(s_max - s_min, d)
+    slack = max(0.0, n * d - (s_max - s_min))
+    # phi = how far the first strip starts before s_min.
+    phi_lo, phi_hi = max(0.0, slack - d / 2.0), min(slack, d / 2.0)
+    return (s_min + d / 2.0 - phi_hi) % d, max(0.0, phi_hi - phi_lo)
+
+
+def _choose_phases(ranges: Sequence[tuple[float, float]], spacing: float) -> list[float | None]:
+    """A shared grid phase for as many cells as possible (greedy); None: the cell tiles alone."""
+    d = spacing
+    tol = 1e-9 * max(1.0, d)
+    windows = [_phase_window(a, b, d) for a, b in ranges]
+    phases: list[float | None] = [None] * len(ranges)
+    left = list(range(len(ranges)))
+
+    def offset_in(p: float, j: int) -> float | None:
+        start, length = windows[j]
+        delta = (p - start) % d
+        if delta > d - tol:
+            delta -= d
+        return delta if delta <= length + tol else None
+
+    while len(left) >= 2:
+        best: list[int] = []
+        best_p = 0.0
+        for i in left:
+            p = windows[i][0]
+            members = [j for j in left if offset_in(p, j) is not None]
+            if len(members) > len(best):
+                best, best_p = members, p
+        if len(best) < 2:
+            break
+        # Centre the phase in the common window, keeping lanes off the cells' extremes.
+        deltas = [offset_in(best_p, j) or 0.0 for j in best]
+        room_below = min(deltas)
+        room_above = min(windows[j][1] - dj for j, dj in zip(best, deltas, strict=True))
+        g = (best_p + (room_above - room_below) / 2.0) % d
+        for j in best:
+            phases[j] = g
+        left = [j for j in left if j not in best]
+    return phases
+
+
+def _grid_tiling(s_min: float, s_max: float, spacing: float, g: float, key: tuple) -> _Tiling:
+    """Lanes of a cell on the grid g + k*spacing; keys carry k so grid lines match across cells."""
+    d = spacing
+    n = _lane_count(s_max - s_min, d)
+    # phi: how far the first strip starts before s_min; just below d means just after it.
+    phi = (s_min - g + d / 2.0) % d
+    if phi > d - 1e-9 * max(1.0, d):
+        phi -= d
+    k0 = round((s_min - phi + d / 2.0 - g) / d)
+    # The phase window guarantees that n grid strips from k0 reach s_max; rounding could not
+    # make it fail by more than a lane, and a lane too many is better than a gap.
+    while g + (k0 + n - 0.5) * d < s_max - WIDTH_SLACK:
+        n += 1
+    ks = k0 + np.arange(n)
+    centres = g + ks * d
+    lo = centres - d / 2.0
+    hi = centres + d / 2.0
+    lo[0] = min(lo[0], s_min - d)
+    hi[-1] = max(hi[-1], s_max + d)
+    return _Tiling(centres, lo, hi, tuple((*key, int(k)) for k in ks))
+
+
+# ---------------------------------------------------------------------------------------------
+# extents: how far each lane runs
+
+
+# A lane's source: its extent t0..t1, the cell, and the offsets s0..s1 the piece spans.
+_Item = tuple[float, float, int, float, float]
+# Per piece of cell ∩ tile: tile index, t0, t1, s0, s1.
+_Extents = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _band_extents(cell_f: BaseGeometry, lo: np.ndarray, hi: np.ndarray) -> _Extents:
+    """(tile index, t0, t1, s0, s1) of every connected piece of cell ∩ tile (rotated frame)."""
+    _, t_min, _, t_max = cell_f.bounds
+    # Rectangle clipping is an order of magnitude faster than a general intersection; its
+    # output may be untidy, but only the pieces' extents are used.
+    inter = [
+        shapely.clip_by_rect(cell_f, a, t_min - 1.0, b, t_max + 1.0)
+        for a, b in zip(lo.tolist(), hi.tolist(), strict=True)
+    ]
+    parts, idx = shapely.get_parts(np.array(inter, dtype=object), return_index=True)
+    b = shapely.bounds(parts).reshape(-1, 4)
+    # Slivers left where a tile edge nearly meets a cell edge parallel to the lanes (1e-3 m
+    # apart on projected fields) would each cost a lane for nothing.
+    keep = (shapely.area(parts) > AREA_EPS) & (b[:, 2] - b[:, 0] > WIDTH_SLACK)
+    b = b[keep]
+    return idx[keep], b[:, 1], b[:, 3], b[:, 0], b[:, 2]
+
+
+def _merge_intervals(items: list[_Item], gap: float) -> list[tuple[float, float, list[_Item]]]:
+    """Union of the items' intervals t0..t1 closer than `gap`, each with its contributors."""
+    out: list[tuple[float, float, list[_Item]]] = []
+    for item in sorted(items):
+        t0, t1 = item[0], item[1]
+        if out and t0 <= out[-1][1] + gap:
+            a, b, who = out[-1]
+            who.append(item)
+            out[-1] = (a, max(b, t1), who)
+        else:
+            out.append((t0, t1, [item]))
+    return out
+
+
+class _HoleEdges:
+    """The edges of the (widened) holes in a frame, for cutting vertical lanes fast."""
+
+    def __init__(self, holes_f: BaseGeometry) -> None:
+        rings = shapely.get_rings(shapely.get_parts(holes_f)) if not holes_f.is_empty else []
+        segs = [np.column_stack((c[:-1], c[1:])) for c in map(shapely.get_coordinates, rings)]
+        e = np.concatenate(segs) if segs else np.empty((0, 4))
+        self.x1, self.y1, self.x2, self.y2 = e[:, 0], e[:, 1], e[:, 2], e[:, 3]
+
+    @property
+    def empty(self) -> bool:
+        """No hole at all."""
+        return len(self.x1) == 0
+
+    def slopes_at(self, c: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """dt/ds of the hole edge crossing each line s = c nearest to t (0 if none)."""
+        if self.empty or len(c) == 0:
+            return np.zeros(len(c))
+        cc = c[:, None]
+        cross = ((self.x1 <= cc) & (cc < self.x2)) | ((self.x2 <= cc) & (cc < self.x1))
+        dx = self.x2 - self.x1
+        safe = np.where(dx == 0.0, 1.0, dx)
+        k = (self.y2 - self.y1) / safe
+        ty = self.y1 + (cc - self.x1) * k
+        dist = np.where(cross, np.abs(ty - t[:, None]), np.inf)
+        j = np.argmin(dist, axis=1)
+        return np.where(np.isfinite(dist[np.arange(len(c)), j]), k[j], 0.0)
+
+    def clip(
+        self, c: np.ndarray, t0: np.ndarray, t1: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Lanes (c, t0..t1) minus the holes: (source index, t0, t1) of the pieces left."""
+        idx = np.arange(len(c))
+        if self.empty or len(c) == 0:
+            return idx, t0, t1
+        cc = c[:, None]
+        # Half-open crossing rule: a line through a vertex crosses exactly one of its edges,
+        # and edges along the line do not count (even-odd inside/outside stays consistent).
+        cross = ((self.x1 <= cc) & (cc < self.x2)) | ((self.x2 <= cc) & (cc < self.x1))
+        rows = np.flatnonzero(cross.any(axis=1))
+        if len(rows) == 0:
+            return idx, t0, t1
+        dx = self.x2 - self.x1
+        safe = np.where(dx == 0.0, 1.0, dx)
+        ty = self.y1 + (cc[rows] - self.x1) * (self.y2 - self.y1) / safe
+        ty = np.sort(np.where(cross[rows], ty, np.inf), axis=1)
+        if ty.shape[1] % 2:
+            ty = np.column_stack((ty, np.full(len(rows), np.inf)))
+        # Sorted crossings pair up into the disjoint stretches inside holes; what is left of
+        # [t0, t1] are the gaps between them, clamped to the lane.
+        a, b = t0[rows, None], t1[rows, None]
+        h0 = np.clip(ty[:, 0::2], a, b)
+        h1 = np.clip(ty[:, 1::2], a, b)
+        starts = np.column_stack((a, h1))
+        ends = np.column_stack((h0, b))
+        keep = ends - starts > LENGTH_EPS
+        r, k = np.nonzero(keep)
+        plain = np.ones(len(c), dtype=bool)
+        plain[rows] = False
+        src = np.concatenate((idx[plain], rows[r]))
+        n0 = np.concatenate((t0[plain], starts[r, k]))
+        n1 = np.concatenate((t1[plain], ends[r, k]))
+        order = np.lexsort((n0, src))
+        return src[order], n0[order], n1[order]
+
+
+class _Holes:
+    """What lanes must not cross (holes, keep-out areas) widened by the clearance, per frame."""
+
+    def __init__(self, field: Polygon, keep_out: BaseGeometry | None = None) -> None:
+        areas = [Polygon(r) for r in field.interiors]
+        if keep_out is not None and not keep_out.is_empty:
+            areas += [g for g in shapely.get_parts(keep_out) if g.area > AREA_EPS]
+        self.geom: BaseGeometry = (
+            shapely.union_all(shapely.buffer(areas, HOLE_CLEARANCE, join_style="mitre"))
+            if areas
+            else Polygon()
+        )
+        self._edges: dict[float, _HoleEdges] = {}
+
+    def edges(self, frame: float) -> _HoleEdges:
+        """The hole edges in the frame of direction `frame` (computed once per frame)."""
+        if frame not in self._edges:
+            geom_f = _to_frame(self.geom, frame) if not self.geom.is_empty else self.geom
+            self._edges[frame] = _HoleEdges(geom_f)
+        return self._edges[frame]
+
+
+@dataclass
+class _Line:
+    """Intervals gathered on one lane line (offset c in the frame of theta)."""
+
+    theta: float
+    c: float
+    items: list[_Item]
+
+
+def _nudged(
+    c: np.ndarray, t0: np.ndarray, t1: np.ndarray, edges: _HoleEdges, spacing: float
+) -> np.ndarray:
+    """Offsets moved a little where that keeps much more of a lane off the holes.
+
+    A lane running along a hole edge (common with rectilinear fields) loses its whole length
+    to the hole; a shift of a fraction of a metre keeps it at the price of a thin gap.
+    """
+    if edges.empty or len(c) == 0:
+        return c
+    src, a, b = edges.clip(c, t0, t1)
+    whole = np.bincount(src, weights=b - a, minlength=len(c))
+    hit = np.flatnonzero(whole < (t1 - t0) - LENGTH_EPS)
+    if len(hit) == 0:
+        return c
+    shifts = np.array([0.0] + [x for n in _NUDGES if n <= _NUDGE_MAX * spacing for x in (n, -n)])
+    m = len(hit)
+    # All shifts of all cut lanes in one batch: row r * m + i is lane hit[i] shifted by r.
+    src, a, b = edges.clip(
+        (c[hit][None, :] + shifts[:, None]).ravel(),
+        np.tile(t0[hit], len(shifts)),
+        np.tile(t1[hit], len(shifts)),
+    )
+    piece = b - a
+    useful = np.where(piece >= MIN_PIECE, piece, 0.0)
+    kept = np.bincount(src, weights=useful, minlength=m * len(shifts)).reshape(len(shifts), m)
+    # Imaged area kept against the gap the shift opens beside the lane; ties keep the order
+    # of `shifts` (no shift first, then the smallest).
+    score = spacing * kept - np.abs(shifts)[:, None] * (t1[hit] - t0[hit])[None, :]
+    score = np.round(score / AREA_EPS) * AREA_EPS
+    best = np.argmax(score, axis=0)
+    out = c.copy()
+    out[hit] = c[hit] + shifts[best]
+    return out
+
+
+def _lines_to_lanes(
+    lines: list[_Line],
+    holes: _Holes,
+    thetas: Sequence[float],
+    frame: float,
+    spacing: float,
+    nudge: bool = True,
+) -> list[Lane]:
+    """Merge each line's intervals, split them at holes, drop tiny pieces: the lanes."""
+    d = spacing
+    c_list, t0_list, t1_list, who_list = [], [], [], []
+    for ln in lines:
+        for t0, t1, who in _merge_intervals(ln.items, MERGE_GAP):
+            # A piece of a tile off the lane's line (a corridor beside a wall) is imaged from
+            # anywhere within half a strip of all its offsets: fly over it, not beside it.
+            lo = max(max(it[4] for it in who) - d / 2.0, min(it[3] for it in who))
+            hi = min(min(it[3] for it in who) + d / 2.0, max(it[4] for it in who))
+            c_list.append(min(max(ln.c, lo), hi) if lo <= hi else ln.c)
+            t0_list.append(t0)
+            t1_list.append(t1)
+            who_list.append(who)
+    if not c_list:
+        return []
+    edges = holes.edges(frame)
+    t0_arr, t1_arr, c_arr = np.array(t0_list), np.array(t1_list), np.array(c_list)
+    if nudge:
+        c_arr = _nudged(c_arr, t0_arr, t1_arr, edges, spacing)
+    src, t0s, t1s = edges.clip(c_arr, t0_arr, t1_arr)
+    lanes = []
+    for i, t0, t1 in zip(src.tolist(), t0s.tolist(), t1s.tolist(), strict=True):
+        if t1 - t0 < MIN_PIECE:
+            continue
+        # A merged lane belongs to the cell that contributed most of it.
+        share: dict[int, float] = {}
+        for a, b, cell, *_ in who_list[i]:
+            share[cell] = share.get(cell, 0.0) + max(0.0, min(b, t1) - max(a, t0))
+        cell = max(sorted(share), key=lambda k: share[k])
+        c = float(c_arr[i])
+        lanes.append(Lane(_from_frame(c, t0, frame), _from_frame(c, t1, frame), cell, thetas[cell]))
+    return lanes
+
+
+def _group_directions(thetas: Sequence[float]) -> list[tuple[float, list[int]]]:
+    """Cells grouped by direction modulo pi: (frame angle in [0, pi), cell indices)."""
+    groups: list[tuple[float, list[int]]] = []
+    for i, th in enumerate(thetas):
+        m = th % math.pi
+        for rep, members in groups:
+            diff = abs(m - rep)
+            if min(diff, math.pi - diff) <= DIRECTION_TOL:
+                members.append(i)
+                break
+        else:
+            groups.append((m, [i]))
+    return groups
+
+
+def _gather(
+    lines: dict[tuple, _Line], frame: float, cell: int, tiling: _Tiling, extents: _Extents
+) -> None:
+    """Add a cell's lane extents to the lines they lie on (keyed so grid lines are shared)."""
+    for i, a, b, s0, s1 in zip(*(x.tolist() for x in extents), strict=True):
+        key = tiling.keys[i]
+        line = lines.setdefault(key, _Line(frame, float(tiling.centres[i]), []))
+        line.items.append((a, b, cell, s0, s1))
+
+
+def _merging_cells(lines: dict[tuple, _Line]) -> set[int]:
+    """Cells with a lane that merges with another cell's."""
+    out: set[int] = set()
+    for ln in lines.values():
+        for _, _, who in _merge_intervals(ln.items, MERGE_GAP):
+            cells = {it[2] for it in who}
+            if len(cells) > 1:
+                out |= cells
+    return out
+
+
+def _hole_weights(
+    tiling: _Tiling, extents: _Extents, edges: _HoleEdges
+) -> tuple[np.ndarray, np.ndarray]:
+    """|k|/2 of the triangles left beside lane ends at holes, per lane: (minus side, plus side)."""
+    n = len(tiling.centres)
+    w_minus, w_plus = np.zeros(n), np.zeros(n)
+    idx, t0, t1 = extents[:3]
+    per_tile: dict[int, list[_Item]] = {}
+    for i, a, b in zip(idx.tolist(), t0.tolist(), t1.tolist(), strict=True):
+        per_tile.setdefault(i, []).append((a, b, 0, 0.0, 0.0))
+    tiles, lo, hi = [], [], []
+    for i, items in sorted(per_tile.items()):
+        for a, b, _ in _merge_intervals(items, MERGE_GAP):
+            tiles.append(i)
+            lo.append(a)
+            hi.append(b)
+    if not tiles:
+        return w_minus, w_plus
+    tile, lo_a, hi_a = np.array(tiles), np.array(lo), np.array(hi)
+    c = tiling.centres[tile]
+    src, p0, p1 = edges.clip(c, lo_a, hi_a)
+    eps = 10.0 * LENGTH_EPS
+    # A piece starting above its lane's start begins at a hole's far edge; one ending early
+    # stops at a hole's near edge. The triangle lies on the side where the edge recedes.
+    for ends, cut, sign in ((p0, p0 > lo_a[src] + eps, -1.0), (p1, p1 < hi_a[src] - eps, 1.0)):
+        if not cut.any():
+            continue
+        k = edges.slopes_at(c[src][cut], ends[cut])
+        k = np.clip(k, -_SLOPE_CAP, _SLOPE_CAP)
+        side = sign * np.sign(k)
+        lane = tile[src][cut]
+        np.add.at(w_plus, lane[side > 0], np.abs(k[side > 0]) / 2.0)
+        np.add.at(w_minus, lane[side < 0], np.abs(k[side < 0]) / 2.0)
+    return w_minus, w_plus
+
+
+def _main_lanes(
+    cells: Sequence[Polygon],
+    thetas: Sequence[float],
+    spacing: float,
+    holes: _Holes,
+    fit: bool = True,
+) -> list[Lane]:
+    """Lanes of all cells before patching: tiled, extended to the edges, merged, split at holes.
+
+    With `fit`, cells whose lanes merge with no neighbour's get offsets fitted to their holes.
+    """
+    d = spacing
+    lanes: list[Lane] = []
+    for gi, (frame, members) in enumerate(_group_directions(thetas)):
+        edges = holes.edges(frame)
+        cells_f = {j: _to_frame(cells[j], frame) for j in members if cells[j].area > AREA_EPS}
+        order = sorted(cells_f)
+        ranges = {j: (cells_f[j].bounds[0], cells_f[j].bounds[2]) for j in order}
+        phases = _choose_phases([ranges[j] for j in order], d)
+        tilings: dict[int, _Tiling] = {}
+        for j, g in zip(order, phases, strict=True):
+            s_min, s_max = ranges[j]
+            if g is None:
+                tilings[j] = _own_tiling(s_min, s_max, d, ("own", j))
+            else:
+                tilings[j] = _grid_tiling(s_min, s_max, d, g, ("grid", gi, g))
+        extents = {j: _band_extents(cells_f[j], tilings[j].lo, tilings[j].hi) for j in order}
+        if fit and not edges.empty:
+            lines: dict[tuple, _Line] = {}
+            for j in order:
+                _gather(lines, frame, j, tilings[j], extents[j])
+            merging = _merging_cells(lines)
+            for j in order:
+                if j in merging:
+                    continue
+                s_min, s_max = ranges[j]
+                if tilings[j].keys[0][0] != "own":
+                    tilings[j] = _own_tiling(s_min, s_max, d, ("own", j))
+                    extents[j] = _band_extents(cells_f[j], tilings[j].lo, tilings[j].hi)
+                w_minus, w_plus = _hole_weights(tilings[j], extents[j], edges)
+                if w_minus.any() or w_plus.any():
+                    tilings[j] = _fitted_tiling(s_min, s_max, d, ("own", j), w_minus, w_plus)
+                    extents[j] = _band_extents(cells_f[j], tilings[j].lo, tilings[j].hi)
+        lines = {}
+        for j in order:
+            _gather(lines, frame, j, tilings[j], extents[j])
+        lanes.extend(_lines_to_lanes(list(lines.values()), holes, thetas, frame, d))
+    return lanes
+
+
+# ---------------------------------------------------------------------------------------------
+# patches: extra lanes where holes cut lanes short
+
+
+def _patch_lanes(
+    piece: Polygon, cell: int, thetas: Sequence[float], spacing: float, holes: _Holes
+) -> list[Lane]:
+    """Lanes in the cell's direction that image an uncovered piece as well as the holes allow."""
+    frame = thetas[cell] % math.pi
+    piece_f = _to_frame(piece, frame)
+    s_min, _, s_max, _ = piece_f.bounds
+    d = spacing
+    if s_max - s_min > d:
+        tiling = _own_tiling(s_min, s_max, d, ("patch",))
+        lines_by_key: dict[tuple, _Line] = {}
+        _gather(lines_by_key, frame, cell, tiling, _band_extents(piece_f, tiling.lo, tiling.hi))
+        return _lines_to_lanes(list(lines_by_key.values()), holes, thetas, frame, d)
+    # One lane images the piece from anywhere in [s_max - d/2, s_min + d/2]; holes cut some
+    # positions shorter than others (a slanted hole edge), so try a few, centre first.
+    lo, hi = s_max - d / 2.0, s_min + d / 2.0
+    mid = (lo + hi) / 2.0
+    cands = sorted(np.linspace(lo, hi, _PATCH_CANDIDATES).tolist(), key=lambda s: abs(s - mid))
+    _, t_min, _, t_max = piece_f.bounds
+    edges = holes.edges(frame)
+    k = len(cands)
+    src, p0, p1 = edges.clip(np.array(cands), np.full(k, t_min), np.full(k, t_max))
+    keep = p1 - p0 >= MIN_PIECE
+    if not keep.any():
+        return []
+    # In the frame a lane's footprint is a box: score each position by what it images.
+    c = np.array(cands)[src[keep]]
+    strips = shapely.box(c - d / 2.0, p0[keep], c + d / 2.0, p1[keep])
+    imaged = shapely.area(shapely.intersection(strips, piece_f))
+    score = np.round(np.bincount(src[keep], weights=imaged, minlength=k) / AREA_EPS)
+    best = cands[int(np.argmax(score))]
+    line = _Line(frame, best, [(t_min, t_max, cell, best, best)])
+    # The positions were chosen against the holes already: no nudging.
+    return _lines_to_lanes([line], holes, thetas, frame, d, nudge=False)
+
+
+def _owner(cells_arr: np.ndarray, piece: BaseGeometry) -> int:
+    """The cell holding most of `piece`."""
+    if len(cells_arr) == 1:
+        return 0
+    return int(np.argmax(shapely.area(shapely.intersection(cells_arr, piece))))
+
+
+def _edge_candidates(
+    field: Polygon,
+    uncovered: BaseGeometry,
+    cells_arr: np.ndarray,
+    spacing: float,
+    holes: _Holes,
+    min_area: float,
+) -> list[list[Lane]]:
+    """Lanes along hole edges, half a strip off them, over what is left unimaged beside them.
+
+    Lanes stopping at a slanted hole edge leave a saw-tooth of triangles along it, all within
+    half a strip of the edge: one lane parallel to the edge images the whole row.
+    """
+    d = spacing
+    out: list[list[Lane]] = []
+    for ring in field.interiors:
+        xy = np.asarray(ring.coords)
+        ccw = ring.is_ccw
+        for p, q in zip(xy[:-1], xy[1:], strict=True):
+            e = q - p
+            length = math.hypot(e[0], e[1])
+            if length < MIN_PIECE:
+                continue
+            u = e / length
+            # Away from the hole: right of a counter-clockwise ring's edges, else left.
+            n = np.array([u[1], -u[0]]) if ccw else np.array([-u[1], u[0]])
+            band = Polygon([p, q, q + n * d, p + n * d])
+            near = shapely.intersection(uncovered, band)
+            if near.area < min_area:
+                continue
+            proj = (shapely.get_coordinates(near) - p) @ u
+            heading = math.atan2(u[1], u[0])
+            theta = (heading - math.pi / 2.0) % math.pi
+            frame_u = np.array([math.cos(theta), math.sin(theta)])
+            frame_v = np.array([-math.sin(theta), math.cos(theta)])
+            a = p + u * proj.min() + n * (d / 2.0)
+            b = p + u * proj.max() + n * (d / 2.0)
+            t0, t1 = sorted((float(a @ frame_v), float(b @ frame_v)))
+            cell = _owner(cells_arr, near)
+            c = float(a @ frame_u)
+            line = _Line(theta, c, [(t0, t1, cell, c, c)])
+            got = _lines_to_lanes([line], holes, [theta] * len(cells_arr), theta, d, nudge=False)
+            if got:
+                out.append(got)
+    return out
+
+
+def _patch(
+    field: Polygon,
+    cells: Sequence[Polygon],
+    thetas: Sequence[float],
+    spacing: float,
+    holes: _Holes,
+    lanes: list[Lane],
+    target: float,
+) -> list[Lane]:
+    """`lanes` plus patch lanes, most area per lane first, until `target` of the cells is imaged.
+
+    Candidates: lanes in the cell's direction over each uncovered piece, and lanes along hole
+    edges. Picking them is a set cover, solved greedily (lazily: gains only shrink).
+    """
+    cells_arr = np.array(cells, dtype=object)
+    region = shapely.intersection(shapely.union_all(cells_arr), field)
+    area = region.area
+    if area <= AREA_EPS:
+        return lanes
+    # Small pieces are not worth two turns, unless the field is so small that they matter.
+    min_area = min(PATCH_MIN_AREA_FRACTION * spacing * spacing, 0.05 * (1.0 - target) * area)
+    for _ in range(_PATCH_ROUNDS):
+        uncovered = shapely.difference(region, lane_footprint(lanes, spacing), grid_size=LENGTH_EPS)
+        deficit = uncovered.area - (1.0 - target) * area
+        if deficit <= 0.0:
+            break
+        # Slivers join pieces on both sides of a hole into one that no lane can patch.
+        opened = shapely.buffer(
+            shapely.buffer(uncovered, -_SLIVER, join_style="mitre"), _SLIVER, join_style="mitre"
+        )
+        parts = shapely.get_parts(shapely.intersection(opened, uncovered))
+        parts = [g for g in parts if g.area >= min_area]
+        cands: list[list[Lane]] = []
+        for piece in parts:
+            cell = _owner(cells_arr, piece)
+            got = _patch_lanes(piece, cell, thetas, spacing, holes)
+            if got:
+                cands.append(got)
+        cands += _edge_candidates(field, uncovered, cells_arr, spacing, holes, min_area)
+        if not cands:
+            break
+        prints = np.array([lane_footprint(c, spacing) for c in cands], dtype=object)
+        sizes = np.array([len(c) for c in cands], dtype=float)
+        # Work on the uncovered pieces each footprint touches, not on the whole remainder.
+        left = np.array(shapely.get_parts(uncovered), dtype=object)
+        tree = shapely.STRtree(left)
+        touching = [tree.query(fp, predicate="intersects") for fp in prints]
+        pi, ci = tree.query(prints, predicate="intersects")
+        first = shapely.area(shapely.intersection(left[ci], prints[pi]))
+        gains = np.bincount(pi, weights=first, minlength=len(cands)) / sizes
+        heap = [(-float(g), i) for i, g in enumerate(gains)]
+        heapq.heapify(heap)
+        added = False
+        while heap and deficit > 0.0:
+            _, i = heapq.heappop(heap)
+            near = touching[i]
+            covered = float(shapely.area(shapely.intersection(left[near], prints[i])).sum())
+            gain = covered / sizes[i]
+            if gain < min_area:
+                continue
+            if heap and gain < -heap[0][0] - AREA_EPS:
+                heapq.heappush(heap, (-gain, i))
+                continue
+            lanes = lanes + cands[i]
+            left[near] = shapely.difference(left[near], prints[i])
+            deficit -= covered
+            added = True
+        if not added:
+            break
+    return lanes
+
+
+# ---------------------------------------------------------------------------------------------
+# public
+
+
+def sweep(
+    field: Polygon,
+    cells: Sequence[Polygon],
+    thetas: Sequence[float],
+    spacing: float,
+    *,
+    target: float = COVERAGE_TARGET,
+    keep_out: BaseGeometry | None = None,
+) -> tuple[Lane, ...]:
+    """Lanes for every cell in its direction, imaging the cells to the edges, never over holes.
+
+    `target`: patch lanes are added until this fraction of the cells (holes excluded) is
+    imaged (0: none). `keep_out`: areas lanes must not cross either (e.g. no-fly zones; lanes
+    otherwise reach past the field edge by up to their strip's projection).
+    """
+    if len(cells) != len(thetas):
+        raise PlanningError(f"{len(cells)} cells but {len(thetas)} sweep directions")
+    _check_spacing(spacing)
+    holes = _Holes(field, keep_out)
+    lanes = _main_lanes(cells, thetas, spacing, holes)
+    if target > 0.0:
+        lanes = _patch(field, cells, thetas, spacing, holes, lanes, target)
+    return tuple(lanes)
+
+
+def _flown_cost(lanes: Sequence[Lane], theta: float) -> tuple[int, float, float]:
+    """Ranking of a single-direction sweep: lanes, then total length, then angle."""
+    return (len(lanes), round(sum(ln.length for ln in lanes), 6), theta)
+
+
+def _check_spacing(spacing: float) -> None:
+    """Refuse a lane spacing that is not a positive number."""
+    if not (math.isfinite(spacing) and spacing > 0.0):
+        raise PlanningError(f"lane spacing must be a positive number of metres, got {spacing}")
+
+
+def single_direction_sweep(
+    field: Polygon,
+    spacing: float,
+    step_deg: float = 1.0,
+    *,
+    keep_out: BaseGeometry | None = None,
+) -> tuple[float, tuple[Lane, ...]]:
+    """The baseline: the whole field in one direction, the one flown with fewest lanes.
+
+    Directions k * step_deg in [0, 180) are ranked by the lanes flown (pieces after clipping
+    to the field and splitting at holes), then total lane length, then angle; the best few
+    are re-ranked with the full sweep (patches included). Returns (theta, lanes).
+    """
+    _check_spacing(spacing)
+    if not (math.isfinite(step_deg) and step_deg > 0.0):
+        raise PlanningError(f"angle step must be a positive number of degrees, got {step_deg}")
+    holes = _Holes(field, keep_out)
+    n = max(1, math.ceil(180.0 / step_deg - 1e-9))
+    ranked = []
+    for k in range(n):
+        theta = math.radians(k * step_deg)
+        lanes = _main_lanes([field], [theta], spacing, holes, fit=False)
+        ranked.append(_flown_cost(lanes, theta))
+    ranked.sort()
+    # Patches only show in the full sweep: re-rank the best few with it.
+    best: tuple[tuple[int, float, float], float, tuple[Lane, ...]] | None = None
+    for _, _, theta in ranked[:_BASELINE_RERANK]:
+        lanes = sweep(field, [field], [theta], spacing, keep_out=keep_out)
+        cost = _flown_cost(lanes, theta)
+        if best is None or cost < best[0]:
+            best = (cost, theta, lanes)
+    assert best is not None
+    return best[1], best[2]
