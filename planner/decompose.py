@@ -11,7 +11,8 @@ space is the boundary visible from that vertex; by Lemma 4.2.2 only the endpoint
 and the transition points, where the cut runs parallel to an edge, can be optimal). A first pass
 tries the reflex vertices at the ends of the removed cut, as in the thesis; a second pass tries
 every reflex vertex of the merged cell. A change is kept only if it lowers the sum of minimum
-altitudes by more than _GAIN, or if merging keeps the sum (one cell fewer, one turn-around less).
+altitudes by more than _GAIN, or if merging keeps the sum (one cell fewer, one turn-around less;
+all such merges together may add at most _GAIN).
 
 Cells are rings of shared point ids so that neighbours agree exactly on their common boundary: a
 cut that ends inside an edge inserts its endpoint into the cell across that edge as well. Cells
@@ -92,7 +93,9 @@ def decompose(poly: Polygon, *, time_budget_s: float | None = None) -> Decomposi
     runs = []
     for i, mesh in enumerate(starts):
         initial = (mesh.msa(), len(mesh.rings), tuple(mesh.polygons()))
-        mesh.reoptimise(_share(start, time_budget_s, len(starts) + 1 - i), max_steps, False)
+        mesh.reoptimise(
+            _share(start, time_budget_s, len(starts) + 1 - i), max_steps, every_reflex=False
+        )
         runs.append((mesh.msa(), len(mesh.rings), i, mesh, initial))
     runs.sort(key=lambda run: run[:3])
     runs[0][3].reoptimise(_share(start, time_budget_s, 1), max_steps, every_reflex=True)
@@ -149,19 +152,47 @@ def _partitions(poly: Polygon, cells: tuple[Polygon, ...]) -> bool:
 
 
 def _prepare(poly: Polygon) -> Polygon:
-    """`poly` validated, oriented (exterior CCW, holes CW), with repeated points removed."""
+    """`poly` validated and oriented (exterior CCW, holes CW), repeated points removed.
+
+    A vertex of one ring that touches another ring's edge (a hole touching the boundary) is
+    inserted into that edge as well, so that all rings meet at shared vertices.
+    """
     if not isinstance(poly, Polygon):
         raise PlanningError(f"decompose needs a Polygon, got {poly.geom_type}")
     if poly.is_empty or poly.area <= AREA_EPS:
         raise PlanningError("cannot decompose an empty polygon")
     if not poly.is_valid:
         raise PlanningError(f"cannot decompose an invalid polygon: {shapely.is_valid_reason(poly)}")
+    poly = orient(poly, 1.0)
     rings = []
     for ring in [poly.exterior, *poly.interiors]:
         xy = np.asarray(ring.coords, dtype=float)[:-1, :2]
         step = np.hypot(*(np.roll(xy, -1, axis=0) - xy).T)
         rings.append(xy[step > LENGTH_EPS])
-    return orient(Polygon(rings[0], rings[1:]), 1.0)
+    if len(rings) > 1:
+        points = np.concatenate(rings)
+        rings = [_insert_touching(xy, points) for xy in rings]
+    return Polygon(rings[0], rings[1:])
+
+
+def _insert_touching(xy: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The ring `xy` with every point of `points` that lies inside one of its edges inserted."""
+    e = _edges(xy)
+    ee = np.maximum((e * e).sum(axis=1), LENGTH_EPS**2)
+    rel = points[None, :, :] - xy[:, None, :]
+    t = (rel * e[:, None, :]).sum(axis=2) / ee[:, None]
+    gap = rel - t[..., None] * e[:, None, :]
+    length = np.sqrt(ee)[:, None]
+    on = (np.hypot(gap[..., 0], gap[..., 1]) <= LENGTH_EPS) & (t * length > LENGTH_EPS)
+    on &= (1.0 - t) * length > LENGTH_EPS
+    if not on.any():
+        return xy
+    out = []
+    for i in range(len(xy)):
+        out.append(xy[i])
+        hits = np.flatnonzero(on[i])
+        out.extend(points[hits[np.argsort(t[i, hits])]])
+    return np.asarray(out)
 
 
 def _edges(xy: np.ndarray) -> np.ndarray:
@@ -390,9 +421,12 @@ def _ray_target(
     v: int,
     d: np.ndarray,
 ) -> tuple[str, int, float] | None:
-    """First boundary point on the ray from point v along unit d: ("vertex", id, 0) or
-    ("edge", edge index, t). Vertices within _SNAP of the ray stop it (so cuts never graze
-    them), and so do hits within _SNAP of an edge end."""
+    """First boundary point on the ray from point v along unit d, or None if there is none.
+
+    Returns ("vertex", point id, 0.0) or ("edge", edge index, t). A vertex within _SNAP of the
+    ray stops it there (so cuts never graze vertices), and a hit within _SNAP of an edge's end
+    is that end.
+    """
     p = xy[v]
     denom = e[:, 0] * d[1] - e[:, 1] * d[0]
     w = p - a
@@ -471,6 +505,8 @@ class _Mesh:
         # Directed edge (a, b) -> the cell whose CCW ring runs a -> b.
         self.owner: dict[tuple[int, int], int] = {}
         self._next_cell = 0
+        # Total cost added by merging cells of (nearly) equal cost, at most _GAIN.
+        self.tie_slack = 0.0
 
     @classmethod
     def _with_points(cls, poly: Polygon) -> tuple[_Mesh, list[list[int]]]:
@@ -527,30 +563,35 @@ class _Mesh:
         steiner: dict[int, dict[float, int]] = {}
         cuts: set[tuple[int, int]] = set()
         edge_of = {(int(h), int(t)): i for i, (h, t) in enumerate(zip(heads, tails, strict=True))}
+        # A vertex shared by two rings (a hole touching the boundary) sees the domain only
+        # where both rings agree.
+        corners: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
         for ring in rings:
             n = len(ring)
             for i, v in enumerate(ring):
-                prev_pt, next_pt = xy[ring[i - 1]], xy[ring[(i + 1) % n]]
-                for d in (lane, -lane):
-                    if not _points_into(next_pt - xy[v], prev_pt - xy[v], d):
-                        continue
-                    target = _ray_target(xy, a, e, length, heads, tails, v, d)
-                    if target is None:
-                        return None
-                    kind, j, t = target
-                    if kind == "vertex":
-                        if j != v:
-                            cuts.add((min(v, j), max(v, j)))
-                        continue
-                    slot = steiner.setdefault(j, {})
-                    near = [q for tq, q in slot.items() if abs(tq - t) * length[j] < _SNAP]
-                    if near:
-                        q = near[0]
-                    else:
-                        q = len(mesh.xy)
-                        mesh.xy.append((float(a[j, 0] + t * e[j, 0]), float(a[j, 1] + t * e[j, 1])))
-                        slot[t] = q
-                    cuts.add((min(v, q), max(v, q)))
+                d_prev, d_next = xy[ring[i - 1]] - xy[v], xy[ring[(i + 1) % n]] - xy[v]
+                corners.setdefault(v, []).append((d_next, d_prev))
+        for v, spans in corners.items():
+            for d in (lane, -lane):
+                if not all(_points_into(d_next, d_prev, d) for d_next, d_prev in spans):
+                    continue
+                target = _ray_target(xy, a, e, length, heads, tails, v, d)
+                if target is None:
+                    return None
+                kind, j, t = target
+                if kind == "vertex":
+                    if j != v:
+                        cuts.add((min(v, j), max(v, j)))
+                    continue
+                slot = steiner.setdefault(j, {})
+                near = [q for tq, q in slot.items() if abs(tq - t) * length[j] < _SNAP]
+                if near:
+                    q = near[0]
+                else:
+                    q = len(mesh.xy)
+                    mesh.xy.append((float(a[j, 0] + t * e[j, 0]), float(a[j, 1] + t * e[j, 1])))
+                    slot[t] = q
+                cuts.add((min(v, q), max(v, q)))
         # Half-edges with the domain on their left: split boundary edges, both ways along cuts.
         half: set[tuple[int, int]] = set()
         for (h, t), j in edge_of.items():
@@ -710,10 +751,15 @@ class _Mesh:
                 if cut is not None and cut.cost < best_cost - _GAIN:
                     best_cost, best = cut.cost, (i, cut)
         # Keeping the merged cell at the same cost is also a gain: one cell (and turn-around)
-        # fewer. Only a rounding slack is allowed there so the cost never creeps up.
-        merge_ties = best is None and merged_cost <= current + LENGTH_EPS
+        # fewer. "Same" has to allow a little: the nearly parallel edges of a projected field
+        # make equal costs differ by about 1e-5 m. All such increases together stay within
+        # _GAIN, so the result never costs more than the start by more than that.
+        rise = max(0.0, merged_cost - current)
+        merge_ties = best is None and self.tie_slack + rise <= _GAIN
         if best_cost >= current - _GAIN and not merge_ties:
             return []
+        if best is None:
+            self.tie_slack += rise
         self.remove(a)
         self.remove(b)
         if best is None:

@@ -6,16 +6,14 @@ import json
 import math
 import os
 import stat
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import pytest
 from lxml import etree
-from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.mission_raw import MissionRaw
 from pymavlink import mavwp
-from pymavlink.dialects.v20 import common as mavlink2
 from shapely.geometry import Polygon, box, shape
 
 from geo.frame import LocalFrame
@@ -139,31 +137,6 @@ def _f32(value: float) -> float:
 
 
 # ----------------------------------------------------------------------------- MAVSDK
-
-
-@pytest.fixture(scope="module")
-def mission_raw() -> Iterator[MissionRaw]:
-    """MAVSDK's mission_raw plugin on a system known only from one heartbeat on raw://."""
-    mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    try:
-        assert mavsdk.add_any_connection("raw://").name == "SUCCESS"
-        # MAVSDK answers the heartbeat; with no link behind raw:// those bytes go nowhere.
-        mavsdk.subscribe_raw_bytes_to_be_sent(lambda data: None)
-        link = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
-        heartbeat = mavlink2.MAVLink_heartbeat_message(
-            mavlink2.MAV_TYPE_FIXED_WING,
-            mavlink2.MAV_AUTOPILOT_PX4,
-            0,
-            0,
-            mavlink2.MAV_STATE_STANDBY,
-            3,
-        )
-        mavsdk.pass_received_raw_bytes(bytes(heartbeat.pack(link)))
-        system = mavsdk.first_autopilot(5.0)  # bounded: returns None after 5 s
-        assert system is not None, "MAVSDK did not see the heartbeat fed through raw://"
-        yield MissionRaw(system)
-    finally:
-        mavsdk.destroy()
 
 
 @pytest.mark.parametrize(("name", "items", "home", "nofly"), CASES, ids=CASE_IDS)
