@@ -12,14 +12,13 @@ from shapely.geometry import LineString, Polygon
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
 
-from planner.altitude import altitude
 from planner.coverage import coverage_fraction, length_over
-from planner.decompose import decompose
 from planner.detour import NoFlyMap
 from planner.errors import PlanningError
+from planner.layout import baseline_layout, min_turn_layout
 from planner.path import Pose
 from planner.route import Route
-from planner.sweep import Lane, single_direction_sweep, sweep
+from planner.sweep import Lane
 from planner.tolerance import LENGTH_EPS
 from planner.tour import plan_route
 
@@ -76,43 +75,21 @@ class Coverage:
     msa: float  # sum over cells of min altitudes (decomposition) or the baseline's altitude
 
 
-def _flown(lanes: Sequence[Lane]) -> tuple[int, float]:
-    """How a lane set ranks: fewer lanes (turns) first, then less lane length."""
-    return len(lanes), round(sum(ln.length for ln in lanes), 3)
-
-
 def lanes_for(
     fields: Sequence[Polygon], options: PlanOptions, nofly: Sequence[Polygon] = ()
 ) -> Coverage:
-    """Cells and sweep lanes covering every field with the chosen strategy.
-
-    min-turn takes the minimum-altitude decomposition's lanes, unless the whole field swept in
-    one direction (the baseline) is flown with fewer lanes: the sum of altitudes is the thesis's
-    proxy for turns, the lane count is the turns themselves.
-    """
+    """Cells and sweep lanes covering every field with the chosen strategy."""
     keep_out = unary_union(list(nofly)) if nofly else None
+    layout = min_turn_layout if options.strategy == "min-turn" else baseline_layout
     cells: list[Polygon] = []
     lanes: list[Lane] = []
     msa = 0.0
     for field in fields:
         base = len(cells)
-        if options.strategy == "min-turn":
-            dec = decompose(field)
-            best = (
-                dec.cells,
-                sweep(field, dec.cells, dec.thetas, options.spacing, keep_out=keep_out),
-                dec.msa,
-            )
-            theta, whole = single_direction_sweep(field, options.spacing, keep_out=keep_out)
-            if _flown(whole) < _flown(best[1]):
-                best = ((field,), whole, altitude(field, theta))
-            field_cells, field_lanes, field_msa = best
-        else:
-            theta, field_lanes = single_direction_sweep(field, options.spacing, keep_out=keep_out)
-            field_cells, field_msa = (field,), altitude(field, theta)
-        cells.extend(field_cells)
-        msa += field_msa
-        lanes.extend(replace(ln, cell=ln.cell + base) for ln in field_lanes)
+        lay = layout(field, options.spacing, keep_out)
+        cells.extend(lay.cells)
+        msa += lay.msa
+        lanes.extend(replace(ln, cell=ln.cell + base) for ln in lay.lanes)
     return Coverage(tuple(cells), tuple(lanes), msa)
 
 
