@@ -1,0 +1,101 @@
+"""`swathwing plan` end to end on bench fields: the DESIGN.md rules, checked on the files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from pymavlink import mavwp
+
+from geo.read import load
+from missions.check import check_missions, violations
+from missions.errors import MissionError
+from missions.formats import read_plan_items
+from missions.item import DO_LAND_START, NAV_LAND, NAV_TAKEOFF
+from missions.run import plan_job, write_outputs
+from missions.vehicle import MissionSettings
+from planner.plan import PlanOptions
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+FIELDS = ["farm-150ha-u-two-holes", "thesis-comb-holes", "thesis-spiral", "vm25-03"]
+
+
+def _plan(name: str, tmp_path: Path, **mission) -> tuple[dict, Path, object]:
+    job = load([DATA / f"{name}.geojson"])
+    props = job.field_properties[0]
+    settings = MissionSettings(trigger_distance_m=20.0, **mission)
+    options = PlanOptions(
+        props["lane_spacing_m"],
+        props["turn_radius_m"],
+        min_lane_length=settings.switch_distance_m,
+    )
+    plan = plan_job(job, options, settings)
+    out = tmp_path / name
+    return write_outputs(plan, out), out, plan
+
+
+@pytest.mark.parametrize("name", FIELDS)
+def test_every_bench_mission_passes_the_rules(tmp_path, mission_raw, name):
+    info, out, plan = _plan(name, tmp_path)
+    job = plan.job
+    plans = sorted(out.glob("*.plan"))
+    assert [p.name for p in plans] == [s["plan"] for v in info["vehicles"] for s in v["sorties"]]
+    missions = [read_plan_items(p)[0] for p in plans]
+    report = check_missions(
+        missions,
+        job.frame,
+        job.fields,
+        plan.options.spacing,
+        plan.options.turn_radius,
+        nofly=job.nofly,
+        switch=plan.settings.switch_distance_m,
+    )
+    assert violations(report) == []
+    assert report["coverage_fraction"] >= 0.995
+    for items in missions:
+        cmds = [it.command for it in items]
+        assert cmds.count(NAV_TAKEOFF) == 1 and cmds[0] == NAV_TAKEOFF
+        assert cmds[-1] == NAV_LAND and DO_LAND_START in cmds
+        assert len(items) <= 500
+    # third-party readers take every file we wrote
+    for p, items in zip(plans, missions, strict=True):
+        imported = mission_raw.import_qgroundcontrol_mission(str(p))
+        assert len(imported.mission_items) == len(items)
+        wp = mavwp.MAVWPLoader()
+        assert wp.load(str(p.with_suffix(".waypoints"))) == len(items) + 1  # + home
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary == info
+    for key in ("strategy", "lane_spacing_m", "turn_radius_m", "altitude_m", "cells"):
+        assert key in summary
+    (v,) = summary["vehicles"]
+    assert v["transects"] == len(plan.vehicles[0].route.transects)
+    assert v["items"] == sum(len(m) for m in missions)
+
+
+def test_no_fly_zone_is_never_entered(tmp_path):
+    info, _, plan = _plan("farm-150ha-u-two-holes", tmp_path)
+    assert plan.job.nofly and info["nofly_m"] == 0.0 and plan.check["nofly_m"] == 0.0
+
+
+def test_small_item_budget_splits_into_sorties(tmp_path):
+    info, out, plan = _plan("thesis-spiral", tmp_path, max_items=120)
+    (v,) = info["vehicles"]
+    assert len(v["sorties"]) >= 3
+    assert all(s["items"] <= 120 for s in v["sorties"])
+    assert (out / "vehicle-1-sortie-1.plan").exists() and not (out / "vehicle-1.plan").exists()
+    assert violations(plan.check) == []
+    assert sum(m["transects"] for m in plan.check["missions"]) == v["transects"]
+
+
+def test_same_input_same_files(tmp_path):
+    _, a, _ = _plan("thesis-comb-holes", tmp_path / "a")
+    _, b, _ = _plan("thesis-comb-holes", tmp_path / "b")
+    for f in ("vehicle-1.plan", "vehicle-1.waypoints", "plan.geojson", "plan.kml"):
+        assert (a / f).read_bytes() == (b / f).read_bytes(), f
+
+
+def test_team_is_refused_clearly_until_it_lands(tmp_path):
+    job = load([DATA / "thesis-spiral.geojson"])
+    with pytest.raises(MissionError, match="team planning"):
+        plan_job(job, PlanOptions(40, 30), MissionSettings(trigger_distance_m=20), vehicles=2)
