@@ -20,6 +20,7 @@ setup: $(STAMP)
 
 demo: setup
 	$(BIN)/swathwing inspect examples/farm-u-pond.geojson
+	$(BIN)/swathwing plan examples/farm-u-pond.geojson -o out
 
 test: setup
 	$(BIN)/ruff check .

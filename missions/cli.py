@@ -8,12 +8,13 @@ import math
 import sys
 import traceback
 from collections.abc import Sequence
+from typing import NoReturn
 
 from geo.errors import InputError
 from geo.job import LocalJob
 from geo.read import load
 from geo.validate import check_coordinate
-from missions.camera import PRESETS, preset
+from missions.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP, PRESETS, preset
 from missions.errors import MissionError
 from missions.run import plan_job, write_outputs
 from missions.vehicle import MissionSettings, turn_radius
@@ -95,8 +96,10 @@ def _settings_from(args: argparse.Namespace, job: LocalJob) -> tuple[PlanOptions
         cam = preset(args.camera).plan(
             altitude_m=None if args.gsd else (altitude or 120.0),
             gsd_cm=args.gsd,
-            front_overlap=args.front_overlap,
-            side_overlap=args.side_overlap,
+            front_overlap=DEFAULT_FRONT_OVERLAP
+            if args.front_overlap is None
+            else args.front_overlap,
+            side_overlap=DEFAULT_SIDE_OVERLAP if args.side_overlap is None else args.side_overlap,
         )
         altitude = cam.altitude_m
         spacing = args.spacing or cam.lane_spacing_m
@@ -183,9 +186,50 @@ def _print_summary(info: dict, out: str) -> None:
     print(f"written to {out}/")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (usage stays in --help)."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print the error on one line and exit with status 2."""
+        self.exit(2, f"swathwing: error: {message} (see {self.prog} --help)\n")
+
+
+def _positive(text: str) -> float:
+    """A number > 0 (argparse type)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text}")
+    return v
+
+
+def _non_negative(text: str) -> float:
+    """A number >= 0 (argparse type)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text}")
+    return v
+
+
+def _count(text: str) -> int:
+    """An integer >= 1 (argparse type)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
-    ap = argparse.ArgumentParser(
+    ap = _Parser(
         prog="swathwing",
         description="Minimum-turn survey missions for teams of fixed-wing UAVs.",
     )
@@ -214,37 +258,43 @@ def build_parser() -> argparse.ArgumentParser:
     g = p.add_argument_group("lanes and camera")
     g.add_argument(
         "--spacing",
-        type=float,
+        type=_positive,
         metavar="M",
         help="lane spacing in metres (default: from --camera, else the field's lane_spacing_m)",
     )
     g.add_argument("--camera", metavar="NAME", help="camera preset: " + ", ".join(PRESETS))
-    g.add_argument("--gsd", type=float, metavar="CM", help="target ground sample distance (cm/px)")
-    g.add_argument("--front-overlap", type=float, metavar="P", help="front overlap %% (70)")
-    g.add_argument("--side-overlap", type=float, metavar="P", help="side overlap %% (70)")
+    g.add_argument(
+        "--gsd", type=_positive, metavar="CM", help="target ground sample distance (cm/px)"
+    )
+    g.add_argument("--front-overlap", type=_non_negative, metavar="P", help="front overlap %% (70)")
+    g.add_argument("--side-overlap", type=_non_negative, metavar="P", help="side overlap %% (70)")
     g.add_argument(
         "--trigger-distance",
-        type=float,
+        type=_positive,
         metavar="M",
         help="camera trigger distance (default: from --camera, else 2/3 of the lane spacing)",
     )
     g.add_argument(
-        "--altitude", type=float, metavar="M", help="survey altitude above home (default 120)"
+        "--altitude", type=_positive, metavar="M", help="survey altitude above home (default 120)"
     )
-    g.add_argument("--transit-altitude", type=float, metavar="M", help="launch/landing transits")
+    g.add_argument(
+        "--transit-altitude", type=_positive, metavar="M", help="launch/landing transits"
+    )
     g = p.add_argument_group("aircraft")
     g.add_argument(
         "--turn-radius",
-        type=float,
+        type=_positive,
         metavar="M",
         help="minimum turn radius (default: from --airspeed/--bank/--wind, else the field's "
         "turn_radius_m, else 15 m/s at 30 degrees bank)",
     )
-    g.add_argument("--airspeed", type=float, metavar="M/S", help="survey airspeed (15)")
-    g.add_argument("--bank", type=float, metavar="DEG", help="maximum bank angle (30)")
-    g.add_argument("--wind", type=float, metavar="M/S", help="wind margin for the turn radius (0)")
+    g.add_argument("--airspeed", type=_positive, metavar="M/S", help="survey airspeed (15)")
+    g.add_argument("--bank", type=_positive, metavar="DEG", help="maximum bank angle (30)")
+    g.add_argument(
+        "--wind", type=_non_negative, metavar="M/S", help="wind margin for the turn radius (0)"
+    )
     g = p.add_argument_group("mission")
-    g.add_argument("--vehicles", type=int, default=1, metavar="N", help="vehicles in the team")
+    g.add_argument("--vehicles", type=_count, default=1, metavar="N", help="vehicles in the team")
     g.add_argument(
         "--launch",
         action="append",
@@ -269,21 +319,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument(
         "--lead-in",
-        type=float,
+        type=_non_negative,
         default=30.0,
         metavar="M",
         help="straight before and after every transect",
     )
     g.add_argument(
         "--switch-distance",
-        type=float,
+        type=_non_negative,
         default=25.0,
         metavar="M",
         help="how far before a waypoint PX4 runs the items after it (camera on/off placement)",
     )
     g.add_argument(
         "--turn-step",
-        type=float,
+        type=_positive,
         default=60.0,
         metavar="DEG",
         help="turns are flown as waypoints on the circumscribed polygon of their arcs, one "
@@ -302,10 +352,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="LAT,LON,HEADING",
         help="landing point and direction (default: the launch point, into the launch heading)",
     )
-    g.add_argument("--glide-slope", type=float, default=5.0, metavar="DEG", help="final approach")
+    g.add_argument(
+        "--glide-slope", type=_positive, default=5.0, metavar="DEG", help="final approach"
+    )
     g.add_argument(
         "--max-items",
-        type=int,
+        type=_count,
         default=500,
         metavar="N",
         help="mission size of the autopilot (500 on most PX4 boards, 1000 on some)",

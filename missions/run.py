@@ -155,10 +155,10 @@ def summary(plan: JobPlan) -> dict:
         )
     return {
         "strategy": opts.strategy,
-        "lane_spacing_m": opts.spacing,
+        "lane_spacing_m": round(opts.spacing, 3),
         "turn_radius_m": round(opts.turn_radius, 3),
-        "altitude_m": settings.altitude_m,
-        "trigger_distance_m": settings.trigger_distance_m,
+        "altitude_m": round(settings.altitude_m, 2),
+        "trigger_distance_m": round(settings.trigger_distance_m, 3),
         "cells": len(plan.cover.cells),
         "sum_min_altitude_m": round(plan.cover.msa, 1),
         "coverage_fraction": round(plan.check["coverage_fraction"], 5),

@@ -43,3 +43,53 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path):
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and "self-intersection" in r.stderr and str(bad) in r.stderr
     assert set(os.listdir(tmp_path)) == before
+
+
+def test_plan_writes_every_file(tmp_path):
+    out = tmp_path / "out"
+    r = run("plan", DATA / "thesis-spiral.geojson", "-o", out, "--json")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(
+        ["vehicle-1.plan", "vehicle-1.waypoints", "plan.geojson", "plan.kml", "summary.json"]
+    )
+    assert info["coverage_fraction"] >= 0.995 and info["vehicles"][0]["transects"] > 0
+    assert info == json.loads((out / "summary.json").read_text())
+
+
+BAD_PLAN = {
+    "negative spacing": (["--spacing", "-5"], "argument --spacing: must be a number > 0, got -5"),
+    "zero turn radius": (["--turn-radius", "0"], "argument --turn-radius: must be a number > 0"),
+    "bank too steep": (["--airspeed", "15", "--bank", "80"], "bank must be in (0, 60]"),
+    "unknown camera": (["--camera", "nikon-z9"], "nikon-z9"),
+    "gsd without camera": (["--gsd", "2"], "need --camera"),
+    "bad launch": (["--launch", "95,7"], "latitude 95 is out of range"),
+    "launch text": (["--launch", "north"], "expected LAT,LON[,HEADING]"),
+    "too few items": (["--max-items", "5"], "max_items = 5 is too small"),
+    "zero vehicles": (["--vehicles", "0"], "argument --vehicles: must be an integer >= 1"),
+    "unknown option": (["--colour", "red"], "unrecognized arguments: --colour red"),
+    "bad strategy": (["--strategy", "spiral"], "argument --strategy: invalid choice"),
+    "team": (["--vehicles", "3"], "team planning is not available yet"),
+    "low altitude": (["--altitude", "5"], "takeoff_altitude_m"),
+    "overlap": (["--camera", "sony-rx1r-ii", "--side-overlap", "100"], "side overlap"),
+}
+
+
+def test_bad_plan_options_exit_2_and_write_nothing(tmp_path):
+    for case, (args, message) in BAD_PLAN.items():
+        out = tmp_path / case.replace(" ", "-")
+        r = run("plan", DATA / "thesis-spiral.geojson", "-o", out, *args)
+        assert r.returncode == 2, (case, r.stderr)
+        assert message in r.stderr, (case, r.stderr)
+        assert r.stderr.count("\n") == 1, (case, r.stderr)
+        assert not out.exists(), case
+
+
+def test_failed_plan_leaves_an_existing_output_dir_as_it_was(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    r = run("plan", DATA / "thesis-spiral.geojson", "-o", out, "--max-items", "5")
+    assert r.returncode == 2
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
