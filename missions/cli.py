@@ -194,6 +194,16 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"swathwing: error: {message} (see {self.prog} --help)\n")
 
 
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows a default only where the help text does not already say it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.default in (None, False, []) or "default" in text or "(" in text:
+            return text
+        return super()._get_help_string(action) or text
+
+
 def _positive(text: str) -> float:
     """A number > 0 (argparse type)."""
     try:
@@ -251,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="plan survey missions and write .plan, .waypoints, GeoJSON, KML and summary.json",
         description="Plan minimum-turn coverage of the fields and write one PX4 fixed-wing "
         "mission per vehicle (split into sorties when over --max-items).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=_Help,
     )
     p.add_argument("files", nargs="+", metavar="FILE", help=".geojson/.json, .kml, .plan or .wkt")
     p.add_argument("-o", "--output", default="out", metavar="DIR", help="output directory")
@@ -275,10 +285,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="camera trigger distance (default: from --camera, else 2/3 of the lane spacing)",
     )
     g.add_argument(
-        "--altitude", type=_positive, metavar="M", help="survey altitude above home (default 120)"
+        "--altitude",
+        type=_positive,
+        metavar="M",
+        help="survey altitude above home (120, or from --camera and --gsd)",
     )
     g.add_argument(
-        "--transit-altitude", type=_positive, metavar="M", help="launch/landing transits"
+        "--transit-altitude",
+        type=_positive,
+        metavar="M",
+        help="altitude of the launch and landing transits (survey altitude)",
     )
     g = p.add_argument_group("aircraft")
     g.add_argument(
