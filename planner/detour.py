@@ -5,15 +5,17 @@ Terms (m is `NoFlyMap.margin`):
 - A path is *clear* when its polyline (straights exact, arcs sampled so that a chord strays at
   most m/10 from its arc) keeps more than m from every zone; the flown path then keeps more
   than 0.9 m. Both end poses must themselves be more than m from every zone.
-- A *detour* is found on a visibility graph over the convex vertices of the zones inflated by
-  `clearance + m` (so that turning circles fit between route and zone), shortest routes first,
-  and flown as a chain of Dubins paths through poses at the route's vertices (heading along the
-  route's next leg, else the bisector of its two legs). Every leg must be clear; when no chain
-  is, the clearance grows (x1.5, x2, x3).
+- A *detour* follows a route on a visibility graph over the convex vertices of the zones
+  inflated by `clearance + m` (room for the turning circles between route and zone), flown as
+  a chain of Dubins legs through poses at the route's vertices (heading along the route's next
+  leg, else the bisector of its two legs). A leg may skip vertices; the chain is the shortest
+  one of clear legs (dynamic programming over the vertices).
 
-`detour_lengths` screens a whole Dubins length matrix: a sound distance bound clears most
-pairs at once, a piecewise test of the arcs and straights clears most of the rest, and only the
-remainder is sampled and, if it enters a zone, replaced by the detour length.
+`safe_transition` tries, in order: the plain path; the canonical detour (the shortest route)
+or a shorter clear Dubins word of another kind (turning the other way, a loop); the next best
+routes; larger clearances (x1.5, x2, x3). `detour_lengths` screens a whole Dubins length
+matrix (sound bounds clear most pairs without sampling) and runs the same search for the pairs
+that enter a zone, so that the matrix and the flown transitions agree exactly.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import shapely
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from planner.dubins import dubins_pair_parts, dubins_path, dubins_paths
+from planner.dubins import dubins_pair_parts, dubins_path, dubins_words
 from planner.errors import PlanningError
 from planner.path import Pose, Segment, Straight, path_length
 
@@ -37,14 +39,20 @@ _CLEARANCE_STEPS = (1.0, 1.5, 2.0, 3.0)
 _SAGITTA = 0.1
 # Polygonal routes (the best first/last vertex pairs) flown per clearance level.
 _ROUTES = 3
+# A chain's leg may skip this many route poses (more: better chains, more legs to try).
+_SKIP = 4
 # Buffer arcs in 45-degree steps: few graph vertices, corners cut by 8 % of the inflation.
 _QUAD_SEGS = 2
 # Fractions of the inflation distance: the inflated outline is simplified by at most this...
 _SIMPLIFY = 0.05
 # ...and graph edges are tested against it shrunk by this, so edges along it stay visible.
 _SHRINK = 1e-3
-# Samples per turning circle for the per-pose arc screening of `detour_lengths`.
-_CIRCLE_SAMPLES = 720
+# Samples per turning circle for the per-pose arc screening of `detour_lengths`: about one per
+# two margins of arc, within these bounds.
+_CIRCLE_SAMPLES = (64, 720)
+# Ellipse bounds compare Dubins lengths from formulas with built paths, which may be longer
+# by rounding (~1e-7 R) and dropped pieces (~1e-6 m): this fraction of the margin covers it.
+_ELLIPSE_SLACK = 0.01
 # Rows of the length matrix screened at once (bounds temporary memory).
 _SCREEN_ROWS = 512
 
@@ -62,7 +70,13 @@ class _Graph:
 
 @dataclass(frozen=True, eq=False)
 class NoFlyMap:
-    """No-fly zones (local metres) with the derived geometry that detours need; build once."""
+    """No-fly zones (local metres) with the derived geometry that detours need; build once.
+
+    `zones`: polygons (or multipolygons) not to be entered. `radius`: the turn radius the map
+    is built for. `clearance`: how far beyond the margin the zones are inflated for the route
+    search (default: the turn radius, so that turning circles fit). `margin`: the distance
+    every transition keeps from every zone. `union` and `inflated` are derived.
+    """
 
     zones: tuple[Polygon, ...]
     radius: float
@@ -96,17 +110,18 @@ class NoFlyMap:
         core = union.buffer(0.5 * self.margin)
         shapely.prepare(core)
         sets = object.__setattr__
-        sets(self, "zones", tuple(polygons))
+        sets(self, "zones", tuple(self.zones))
         sets(self, "clearance", clearance)
         sets(self, "union", union)
         sets(self, "_core", core)
         sets(self, "_graphs", {})
+        # The flown paths are checked against the zones proper; the inflation only guides.
         sets(self, "inflated", self._graph(0).obstacle if polygons else union)
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Distance from each point (K, 2) to the nearest zone (inf without zones)."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
-        if not self.zones:
+        if self.union.is_empty:
             return np.full(len(points), np.inf)
         return shapely.distance(shapely.points(points), self.union)
 
@@ -155,21 +170,41 @@ def _build_graph(union: BaseGeometry, inflate: float) -> _Graph:
     return _Graph(obstacle, blocker, verts, dist, nxt)
 
 
-def _polyline(path: tuple[Segment, ...], start: tuple[float, float], step: float) -> np.ndarray:
-    """The path as points (k, 2): straights by their ends, arcs every `step` radians at most."""
-    points = [np.asarray([start, start], dtype=float)]  # twice: a linestring needs two
-    for s in path:
-        if isinstance(s, Straight):
-            points.append(np.asarray([s.start, s.end]))
-        else:
-            n = max(1, math.ceil(abs(s.sweep) / step))
-            a = s.start_angle + np.linspace(0.0, s.sweep, n + 1)
-            points.append(
-                np.column_stack(
-                    (s.center[0] + s.radius * np.cos(a), s.center[1] + s.radius * np.sin(a))
-                )
-            )
-    return np.vstack(points)
+def _polylines(
+    paths: list[tuple[Segment, ...]], starts: list, step: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Paths as one array of points and the path index of each point, for shapely.linestrings.
+
+    Straights are given by their ends, arcs by points at most `step` radians apart; each path
+    starts with its start point twice, as a linestring needs two points even for an empty path.
+    """
+    piece_path, kind, params, counts = [], [], [], []
+    for k, (path, start) in enumerate(zip(paths, starts, strict=True)):
+        piece_path.append(k)
+        kind.append(0)
+        params.append((start[0], start[1], start[0], start[1], 0.0))
+        counts.append(1)
+        for s in path:
+            piece_path.append(k)
+            if isinstance(s, Straight):
+                kind.append(0)
+                params.append((s.start[0], s.start[1], s.end[0], s.end[1], 0.0))
+                counts.append(1)
+            else:
+                kind.append(1)
+                params.append((s.center[0], s.center[1], s.radius, s.start_angle, s.sweep))
+                counts.append(max(1, math.ceil(abs(s.sweep) / step)))
+    n = np.asarray(counts)
+    p = np.asarray(params, dtype=float)
+    rep = np.repeat(np.arange(len(n)), n + 1)
+    offsets = np.cumsum(n + 1) - (n + 1)
+    t = (np.arange(len(rep)) - offsets[rep]) / n[rep]
+    p = p[rep]
+    arc = np.asarray(kind, dtype=bool)[rep]
+    ang = p[:, 3] + p[:, 4] * t
+    x = np.where(arc, p[:, 0] + p[:, 2] * np.cos(ang), p[:, 0] + t * (p[:, 2] - p[:, 0]))
+    y = np.where(arc, p[:, 1] + p[:, 2] * np.sin(ang), p[:, 1] + t * (p[:, 3] - p[:, 1]))
+    return np.column_stack((x, y)), np.asarray(piece_path)[rep]
 
 
 class _Planner:
@@ -192,11 +227,10 @@ class _Planner:
         """Which paths are clear (see the module docstring)."""
         if not self.nofly.zones:
             return np.ones(len(paths), dtype=bool)
-        polys = [_polyline(p, s, self.step) for p, s in zip(paths, starts, strict=True)]
-        counts = np.fromiter((len(p) for p in polys), dtype=np.intp, count=len(polys))
-        lines = shapely.linestrings(
-            np.vstack(polys), indices=np.repeat(np.arange(len(polys)), counts)
-        )
+        if not paths:
+            return np.zeros(0, dtype=bool)
+        coords, index = _polylines(paths, starts, self.step)
+        lines = shapely.linestrings(coords, indices=index)
         return ~shapely.dwithin(lines, self.nofly.union, self.nofly.margin)
 
     def clear(self, path: tuple[Segment, ...], start: Pose) -> bool:
@@ -205,7 +239,7 @@ class _Planner:
 
     def check_endpoint(self, q: Pose, name: str) -> None:
         """Raise PlanningError if the pose is inside or within the margin of a zone."""
-        if not self.nofly.zones:
+        if not self.nofly.zones or self.distance(q) > self.nofly.margin:
             return
         point = shapely.Point(q[0], q[1])
         d = shapely.distance(point, np.asarray(self.nofly.zones, dtype=object))
@@ -220,31 +254,63 @@ class _Planner:
     # --- search -------------------------------------------------------------------------------
 
     def plan(self, q0: Pose, q1: Pose, plain_known_blocked: bool = False) -> tuple[Segment, ...]:
-        """The shortest clear transition found from q0 to q1."""
+        """The transition q0 -> q1: the first of these that exists.
+
+        1. The plain Dubins path, if clear.
+        2. The shorter of the canonical detour and the shortest clear other Dubins word (one
+           turning the other way, a loop) that is shorter than it.
+        3. The shortest chain over the next best routes, then over larger clearances.
+
+        Deterministic (caches only save work), so `detour_lengths` and `safe_transition` agree.
+        """
         q0 = tuple(float(v) for v in q0)
         q1 = tuple(float(v) for v in q1)
         self.check_endpoint(q0, "start pose")
         self.check_endpoint(q1, "end pose")
-        words = dubins_paths(q0, q1, self.radius)
-        if not plain_known_blocked and self.clear(words[0], q0):
-            return words[0]
-        # Another word (turning the other way, a loop) may be clear and short.
-        ok = self.clear_many(list(words[1:]), [q0[:2]] * (len(words) - 1))
-        direct = next((w for w, good in zip(words[1:], ok, strict=True) if good), None)
-        limit = path_length(direct) if direct is not None else math.inf
+        words = dubins_words(q0, q1, self.radius)
+        plain = words[0][1]()
+        if not plain_known_blocked and self.clear(plain, q0):
+            return plain
+        best = self.canonical(q0, q1)
+        limit = path_length(best) if best is not None else math.inf
+        others = [build() for length, build in words[1:] if length < limit]
+        ok = self.clear_many(others, [q0[:2]] * len(others))
+        best = next((w for w, good in zip(others, ok, strict=True) if good), best)
+        if best is not None:
+            return best
         for level in range(len(_CLEARANCE_STEPS)):
-            found = self.detour(q0, q1, level, limit)
-            if found is not None:
-                return found
-            if direct is not None:
-                break  # larger clearances only make longer detours
-        if direct is not None:
-            return direct
+            best = self.detour(q0, q1, level)
+            if best is not None:
+                return best  # larger clearances only make longer detours
         raise PlanningError(
             f"no safe transition from ({q0[0]:.1f}, {q0[1]:.1f}) to ({q1[0]:.1f}, {q1[1]:.1f}) "
             f"around the no-fly zones with turn radius {self.radius:g} m (clearances "
             f"{', '.join(f'{self.nofly.clearance * s:g}' for s in _CLEARANCE_STEPS)} m tried)"
         )
+
+    def canonical(self, q0: Pose, q1: Pose) -> tuple[Segment, ...] | None:
+        """The shortest route of the first clearance level, flown by `fly`."""
+        graph = self.nofly._graph(0)
+        if len(graph.vertices) == 0:
+            return None
+        g, first = self.firsts(graph, q0[:2])
+        total = g + self.visible(0, graph, q1[:2])
+        v = int(np.argmin(total))
+        if not math.isfinite(total[v]):
+            return None
+        return self.fly(q0, q1, _route_points(graph, q0, q1, int(first[v]), v))
+
+    def firsts(self, graph: _Graph, a: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+        """For each vertex v: the shortest route length from a to v, and its first vertex.
+
+        Cached per start point: a matrix row shares it, and each pair then costs O(V), not V^2.
+        """
+        key = ("firsts", a)
+        if key not in self._visible:
+            total = self.visible(0, graph, a)[:, None] + graph.dist
+            first = np.argmin(total, axis=0)
+            self._visible[key] = (total[first, np.arange(len(first))], first)
+        return self._visible[key]
 
     def visible(self, level: int, graph: _Graph, p: tuple[float, float]) -> np.ndarray:
         """Straight-line distance from p to each graph vertex it sees, inf for the others."""
@@ -261,84 +327,87 @@ class _Planner:
             self._visible[key] = np.where(seen, d, np.inf)
         return self._visible[key]
 
-    def detour(self, q0: Pose, q1: Pose, level: int, limit: float) -> tuple[Segment, ...] | None:
-        """The shortest clear chain (shorter than `limit`) over the best routes of one level."""
+    def detour(self, q0: Pose, q1: Pose, level: int) -> tuple[Segment, ...] | None:
+        """The shortest chain over the best few routes of one clearance level."""
         graph = self.nofly._graph(level)
         if len(graph.vertices) == 0:
             return None
-        a, b = q0[:2], q1[:2]
-        total = self.visible(level, graph, a)[:, None] + graph.dist
-        total = total + self.visible(level, graph, b)[None, :]
+        total = self.visible(level, graph, q0[:2])[:, None] + graph.dist
+        total = total + self.visible(level, graph, q1[:2])[None, :]
         flat = total.ravel()
         k = min(_ROUTES, len(flat))
         top = np.argpartition(flat, k - 1)[:k]
-        best, best_len = None, limit
+        best, best_len = None, math.inf
         for idx in top[np.lexsort((top, flat[top]))]:
             if not flat[idx] < best_len:
                 break  # a chain through the points is never shorter than its polygon
             u, v = divmod(int(idx), len(graph.vertices))
-            route = [u]
-            while route[-1] != v:
-                route.append(int(graph.nxt[route[-1], v]))
-            points = [a, *(tuple(graph.vertices[k]) for k in route), b]
-            chain = self.fly(q0, q1, points)
+            chain = self.fly(q0, q1, _route_points(graph, q0, q1, u, v))
             if chain is not None and path_length(chain) < best_len:
                 best, best_len = chain, path_length(chain)
         return best
 
-    def fly(self, q0: Pose, q1: Pose, points: list) -> tuple[Segment, ...] | None:
-        """A clear chain of Dubins legs from q0 through poses at `points[1:-1]` to q1."""
-        pts = np.asarray(points, dtype=float)
-        legs = np.diff(pts, axis=0)
-        ahead = np.arctan2(legs[:, 1], legs[:, 0])
-        # Heading along the next leg keeps each turn on the outside of a convex corner; the
+    def fly(self, q0: Pose, q1: Pose, pts: np.ndarray) -> tuple[Segment, ...] | None:
+        """A clear chain of Dubins legs from q0 via poses at the inner points `pts` to q1."""
+        # Heading along the next leg keeps each turn on the outside of a convex corner (and
+        # makes the poses independent of q0 and q1, so legs between them are shared); the
         # bisector splits the turn between the two legs when that fails.
-        unit = legs / np.maximum(np.hypot(legs[:, 0], legs[:, 1]), 1e-300)[:, None]
-        bis = unit[:-1] + unit[1:]
-        bisector = np.where(
-            np.hypot(bis[:, 0], bis[:, 1]) > 1e-9, np.arctan2(bis[:, 1], bis[:, 0]), ahead[1:]
-        )
-        for headings in (ahead[1:], bisector):
-            poses = [
-                q0,
-                *(
-                    (float(x), float(y), float(h))
-                    for (x, y), h in zip(pts[1:-1], headings, strict=True)
-                ),
-                q1,
-            ]
-            chain = self.chain(poses)
+        for bisector in (False, True):
+            chain = self.chain([q0, *_vertex_poses(pts, bisector), q1])
             if chain is not None:
                 return chain
         return None
 
     def chain(self, poses: list[Pose]) -> tuple[Segment, ...] | None:
-        """Clear legs through `poses`, skipping ahead as far as a single clear leg reaches."""
-        out: list[Segment] = []
-        i, n = 0, len(poses)
-        while i < n - 1:
-            leg = self.leg(poses[i], poses[i + 1], every_word=True)
-            if leg is None:
-                return None
-            j = i + 1
-            while j < n - 1:
-                longer = self.leg(poses[i], poses[j + 1], every_word=False)
-                if longer is None:
-                    break
-                leg, j = longer, j + 1
-            out.extend(leg)
-            i = j
-        return tuple(out)
+        """The shortest chain of clear legs through `poses` in order (dynamic programming).
 
-    def leg(self, p: Pose, q: Pose, every_word: bool) -> tuple[Segment, ...] | None:
-        """The shortest clear Dubins path p -> q (of every word, or the shortest word only)."""
-        key = (p, q, every_word)
+        A leg may jump up to _SKIP poses ahead, skipping poses the chain need not visit.
+        """
+        n = len(poses)
+        cost = [0.0] + [math.inf] * (n - 1)
+        back: list = [None] * n
+        for j in range(1, n):
+            for i in range(max(0, j - _SKIP), j):
+                if cost[i] == math.inf:
+                    continue
+                leg = self.leg(poses[i], poses[j])
+                if leg is not None and cost[i] + leg[1] < cost[j]:
+                    cost[j], back[j] = cost[i] + leg[1], (i, leg[0])
+        if back[n - 1] is None:
+            return None
+        legs, j = [], n - 1
+        while j > 0:
+            j, path = back[j]
+            legs.append(path)
+        return tuple(s for path in reversed(legs) for s in path)
+
+    def leg(self, p: Pose, q: Pose) -> tuple[tuple[Segment, ...], float] | None:
+        """The shortest clear Dubins path p -> q over every word, and its length."""
+        key = (p, q)
         if key not in self._legs:
-            words = dubins_paths(p, q, self.radius)
-            words = words if every_word else words[:1]
-            ok = self.clear_many(list(words), [p[:2]] * len(words))
-            self._legs[key] = next((w for w, good in zip(words, ok, strict=True) if good), None)
+            words = dubins_words(p, q, self.radius)
+            # The ellipse bound of `detour_lengths` clears most legs without sampling them.
+            bound = self.distance(p) + self.distance(q) - (2.0 + _ELLIPSE_SLACK) * self.nofly.margin
+            shortest = words[0][1]()
+            if words[0][0] < bound or self.clear(shortest, p):
+                found = shortest
+            else:  # rarely: build and check the other words
+                paths = [build() for _, build in words[1:]]
+                proven = [length < bound for length, _ in words[1:]]
+                todo = [k for k, good in enumerate(proven) if not good]
+                ok = self.clear_many([paths[k] for k in todo], [p[:2]] * len(todo))
+                for k, good in zip(todo, ok, strict=True):
+                    proven[k] = bool(good)
+                found = next((w for w, good in zip(paths, proven, strict=True) if good), None)
+            self._legs[key] = None if found is None else (found, path_length(found))
         return self._legs[key]
+
+    def distance(self, p: Pose) -> float:
+        """Distance from the point of pose p to the nearest zone."""
+        key = ("distance", p[0], p[1])
+        if key not in self._visible:
+            self._visible[key] = float(self.nofly.distance(np.asarray([p[:2]]))[0])
+        return self._visible[key]
 
     # --- screening ----------------------------------------------------------------------------
 
@@ -351,7 +420,7 @@ class _Planner:
         """
         r, m = self.radius, self.nofly.margin
         out = np.full((len(q), 2), 2.0 * math.pi)
-        n = _CIRCLE_SAMPLES
+        n = min(_CIRCLE_SAMPLES[1], max(_CIRCLE_SAMPLES[0], math.ceil(math.pi * r / m)))
         delta = 2.0 * math.pi / n
         need = m + 0.5 * r * delta + _SAGITTA * m
         for side, sign in ((0, -1.0), (1, 1.0)):  # right turns clockwise, left anticlockwise
@@ -372,6 +441,29 @@ class _Planner:
             first_bad = np.where(bad.any(axis=1), bad.argmax(axis=1), n + 1)
             out[near, side] = np.where(first_bad > n, 2.0 * math.pi, (first_bad - 1) * delta)
         return out
+
+
+def _vertex_poses(pts: np.ndarray, bisector: bool) -> list[Pose]:
+    """Poses at the inner points of a polyline (k, 2): along the next leg or the bisector."""
+    legs = np.diff(pts, axis=0)
+    ahead = np.arctan2(legs[:, 1], legs[:, 0])
+    heading = ahead[1:]
+    if bisector:
+        unit = legs / np.maximum(np.hypot(legs[:, 0], legs[:, 1]), 1e-300)[:, None]
+        bis = unit[:-1] + unit[1:]
+        # A U-turn at a vertex has no bisector: keep the next leg's heading.
+        heading = np.where(
+            np.hypot(bis[:, 0], bis[:, 1]) > 1e-9, np.arctan2(bis[:, 1], bis[:, 0]), heading
+        )
+    return [(float(x), float(y), float(h)) for (x, y), h in zip(pts[1:-1], heading, strict=True)]
+
+
+def _route_points(graph: _Graph, q0: Pose, q1: Pose, u: int, v: int) -> np.ndarray:
+    """The polyline q0, the graph route from vertex u to vertex v, q1 as points (k, 2)."""
+    route = [u]
+    while route[-1] != v:
+        route.append(int(graph.nxt[route[-1], v]))
+    return np.vstack((np.asarray(q0[:2], dtype=float), graph.vertices[route], np.asarray(q1[:2])))
 
 
 def _poses(q: np.ndarray, name: str) -> np.ndarray:
@@ -396,9 +488,10 @@ def detour_lengths(
 ) -> np.ndarray:
     """`lengths` (the Dubins matrix q0s x q1s) with every pair that would enter a zone detoured.
 
-    Returns a new (N, M) array: entries whose plain path is clear are kept, the others are the
-    `transition_length`; pairs with no safe transition are inf. Raises PlanningError if a pose
-    lies inside or within the margin of a zone.
+    Returns a new (N, M) array: entries whose plain path is clear are kept, the others are
+    `transition_length` (the same computation: the two agree exactly); pairs without a safe
+    transition, among them every pair with a pose within the margin of a zone, are inf.
+    Raises PlanningError if a pose lies inside a zone.
 
     Screening, cheapest first, each step sound (it never clears a path the exact check rejects):
     1. Every point p of a path of length L from a to b has |pa| + |pb| <= L (the path is inside
@@ -407,7 +500,7 @@ def detour_lengths(
     2. The rest are split into their pieces: an end arc is clear if its sweep is within the
        pose's sampled safe sweep (`_Planner.safe_sweeps`), a straight if shapely says so, a
        middle arc if its whole circle is clear.
-    3. The remainder is sampled and checked exactly, and detoured if it enters a zone.
+    3. The remainder is sampled and checked exactly, and what enters a zone is planned.
     """
     q0s, q1s = _poses(q0s, "q0s"), _poses(q1s, "q1s")
     out = np.array(lengths, dtype=float, copy=True)
@@ -416,41 +509,54 @@ def detour_lengths(
     planner = _Planner(nofly, radius)
     if not nofly.zones or out.size == 0:
         return out
-    ii, jj = _screen(planner, q0s, q1s, out)
+    m = nofly.margin
+    d0, d1 = nofly.distance(q0s[:, :2]), nofly.distance(q1s[:, :2])
+    for name, q, d in (("q0s", q0s, d0), ("q1s", q1s, d1)):
+        inside = np.flatnonzero(d == 0)
+        if len(inside):
+            planner.check_endpoint(tuple(q[inside[0]]), f"{name}[{inside[0]}]")
+    # Poses within the margin have no transition that keeps the margin.
+    out[d0 <= m, :] = np.inf
+    out[:, d1 <= m] = np.inf
+    ii, jj = _screen(planner, q0s, q1s, d0, d1, out)
 
-    # 3. Exact check of what is left; detour what enters a zone.
+    # 3. Exact check of what is left; plan what enters a zone.
+    blocked_i, blocked_j = [np.empty(0, np.intp)], [np.empty(0, np.intp)]
     for s in range(0, len(ii), 4096):
         rows, cols = ii[s : s + 4096], jj[s : s + 4096]
-        starts = [tuple(q0s[i]) for i in rows]
-        ends = [tuple(q1s[j]) for j in cols]
-        paths = [dubins_path(a, b, planner.radius) for a, b in zip(starts, ends, strict=True)]
-        clear = planner.clear_many(paths, [a[:2] for a in starts])
-        for n in np.flatnonzero(~clear):
-            try:
-                path = planner.plan(starts[n], ends[n], plain_known_blocked=True)
-                out[rows[n], cols[n]] = path_length(path)
-            except PlanningError:
-                out[rows[n], cols[n]] = np.inf
+        paths = [
+            dubins_path(q0s[i], q1s[j], planner.radius) for i, j in zip(rows, cols, strict=True)
+        ]
+        clear = planner.clear_many(paths, [q0s[i, :2] for i in rows])
+        blocked_i.append(rows[~clear])
+        blocked_j.append(cols[~clear])
+    for i, j in zip(np.concatenate(blocked_i), np.concatenate(blocked_j), strict=True):
+        try:
+            out[i, j] = path_length(planner.plan(q0s[i], q1s[j], plain_known_blocked=True))
+        except PlanningError:
+            out[i, j] = np.inf
     return out
 
 
 def _screen(
-    planner: _Planner, q0s: np.ndarray, q1s: np.ndarray, lengths: np.ndarray
+    planner: _Planner,
+    q0s: np.ndarray,
+    q1s: np.ndarray,
+    d0: np.ndarray,
+    d1: np.ndarray,
+    lengths: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Rows and columns of the pairs that screening steps 1 and 2 could not prove clear."""
+    """Rows and columns of the finite pairs that screening steps 1 and 2 cannot prove clear.
+
+    `d0`, `d1`: distances of the poses to the zones.
+    """
     nofly, m = planner.nofly, planner.nofly.margin
-    d0 = nofly.distance(q0s[:, :2])
-    d1 = nofly.distance(q1s[:, :2])
-    for name, q, d in (("q0s", q0s, d0), ("q1s", q1s, d1)):
-        bad = np.flatnonzero(d <= m)
-        if len(bad):
-            planner.check_endpoint(tuple(q[bad[0]]), f"{name}[{bad[0]}]")
 
     # 1. The ellipse bound, a few rows at a time.
     rows, cols = [np.empty(0, np.intp)], [np.empty(0, np.intp)]
     for s in range(0, len(q0s), _SCREEN_ROWS):
         block = d0[s : s + _SCREEN_ROWS, None] + d1[None, :] - lengths[s : s + _SCREEN_ROWS]
-        i, j = np.nonzero(block <= 2.0 * m)
+        i, j = np.nonzero(block <= (2.0 + _ELLIPSE_SLACK) * m)  # inf lengths drop out here
         rows.append(i + s)
         cols.append(j)
     ii, jj = np.concatenate(rows), np.concatenate(cols)

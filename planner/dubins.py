@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 from typing import NamedTuple
 
 import numpy as np
@@ -427,7 +429,19 @@ def dubins_path(q0: Pose, q1: Pose, radius: float) -> tuple[Segment, ...]:
     return _build(word, q0, q1, radius, aux)
 
 
+def dubins_words(
+    q0: Pose, q1: Pose, radius: float
+) -> list[tuple[float, Callable[[], tuple[Segment, ...]]]]:
+    """(length, build) for every candidate Dubins path, shortest first; build() makes it.
+
+    For callers that reject most candidates on their length alone.
+    """
+    radius = _check_radius(radius)
+    return [
+        (length, partial(_build, w, q0, q1, radius, a)) for length, w, a in _solve(q0, q1, radius)
+    ]
+
+
 def dubins_paths(q0: Pose, q1: Pose, radius: float) -> tuple[tuple[Segment, ...], ...]:
     """Every candidate Dubins path (one per valid word and middle circle), shortest first."""
-    radius = _check_radius(radius)
-    return tuple(_build(w, q0, q1, radius, a) for _, w, a in _solve(q0, q1, radius))
+    return tuple(build() for _, build in dubins_words(q0, q1, radius))

@@ -13,7 +13,7 @@ from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
 
 from planner.coverage import coverage_fraction, length_over
-from planner.detour import NoFlyMap
+from planner.detour import DEFAULT_MARGIN, NoFlyMap
 from planner.errors import PlanningError
 from planner.layout import baseline_layout, min_turn_layout
 from planner.path import Pose
@@ -24,8 +24,8 @@ from planner.tour import plan_route
 
 STRATEGIES = ("min-turn", "boustrophedon")
 TOUR_SOLVERS = ("local", "fast-tsp")
-# lead-ins and run-outs end this far (m) from a no-fly zone
-NOFLY_MARGIN = 1.0
+# room (m) kept beyond the detours' own margin between a no-fly zone and a turn's circle
+NOFLY_MARGIN = 2.0 * DEFAULT_MARGIN
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,7 @@ def lanes_for(
 def clear_straights(
     lanes: Sequence[Lane], zones: BaseGeometry, straight: float
 ) -> tuple[Lane, ...]:
-    """Lanes shortened so that `straight` metres beyond either end stay out of `zones`."""
+    """Lanes shortened so that `straight` (+ NOFLY_MARGIN) beyond either end stays out of zones."""
     if zones.is_empty:
         return tuple(lanes)
     out = []
@@ -181,7 +181,8 @@ def plan_coverage(
     holes = unary_union([Polygon(r) for f in fields for r in f.interiors])
     zones = unary_union(list(nofly))
     straight = max(options.lead_in, options.run_out)
-    lanes = clear_straights(cover.lanes, zones, straight)
+    # a lane end facing a zone needs its straight and then a turn's radius of room
+    lanes = clear_straights(cover.lanes, zones, straight + options.turn_radius)
     if options.min_lane_length > 0:
         lanes = lengthen_short_lanes(lanes, options.min_lane_length, holes, zones, straight)
     cover = replace(cover, lanes=lanes)

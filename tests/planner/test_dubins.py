@@ -10,7 +10,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import planner.dubins as dubins
-from planner.dubins import dubins_lengths, dubins_pair_lengths, dubins_path, dubins_paths
+from planner.dubins import (
+    dubins_lengths,
+    dubins_pair_lengths,
+    dubins_pair_parts,
+    dubins_path,
+    dubins_paths,
+    dubins_words,
+)
 from planner.path import Arc, Straight, path_length
 
 TAU = 2.0 * math.pi
@@ -182,6 +189,43 @@ def test_tiles_and_threads_agree(monkeypatch):
     monkeypatch.setattr(dubins, "_CHUNK_PAIRS", 16)
     np.testing.assert_array_equal(dubins_lengths(q0, q1, R, workers=3), whole)
     np.testing.assert_array_equal(dubins_pair_lengths(q0, q1[:37], R), np.diag(whole))
+
+
+def test_pair_parts_describe_the_paths():
+    rng = np.random.default_rng(2)
+    k = 400
+    span = np.where(rng.random(k) < 0.5, 60.0, 400.0)[:, None]  # CCC and CSC
+    q0 = np.column_stack((rng.uniform(-1, 1, (k, 2)) * span, rng.uniform(-7, 7, k)))
+    q1 = np.column_stack((rng.uniform(-1, 1, (k, 2)) * span, rng.uniform(-7, 7, k)))
+    parts = dubins_pair_parts(q0, q1, R)
+    np.testing.assert_allclose(parts.length, dubins_pair_lengths(q0, q1, R), rtol=1e-12)
+    for n in range(k):
+        path = dubins_path(tuple(q0[n]), tuple(q1[n]), R)
+        arcs = [s for s in path if isinstance(s, Arc)]
+        straights = [s for s in path if isinstance(s, Straight)]
+        if isinstance(path[0], Arc):
+            assert abs(path[0].sweep) == pytest.approx(parts.first_sweep[n], abs=1e-6)
+            assert (path[0].sweep > 0) == parts.first_left[n]
+        else:
+            assert parts.first_sweep[n] * R < 1e-6
+        if len(path) > 1 and isinstance(path[-1], Arc):
+            assert abs(path[-1].sweep) == pytest.approx(parts.last_sweep[n], abs=1e-6)
+            assert (path[-1].sweep > 0) == parts.last_left[n]
+        if straights:
+            ends = np.array([straights[0].start, straights[0].end])
+            np.testing.assert_allclose(ends, parts.straight[n], atol=1e-6)
+            assert np.isnan(parts.middle[n]).all()
+        if len(arcs) == 3:
+            np.testing.assert_allclose(arcs[1].center, parts.middle[n], atol=1e-6)
+
+
+def test_words_are_lazy_candidates():
+    q0, q1 = (0.0, 0.0, 0.2), (90.0, 30.0, 2.5)
+    words = dubins_words(q0, q1, R)
+    assert [length for length, _ in words] == sorted(length for length, _ in words)
+    for (length, build), path in zip(words, dubins_paths(q0, q1, R), strict=True):
+        assert build() == path
+        assert path_length(path) == pytest.approx(length, rel=1e-9)
 
 
 def test_bad_input():
