@@ -18,6 +18,8 @@ from missions.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP, PRESETS
 from missions.errors import MissionError
 from missions.run import plan_job, write_outputs
 from missions.vehicle import MissionSettings, turn_radius
+from planner.altitude import min_altitude
+from planner.decompose import decompose
 from planner.errors import PlanningError
 from planner.plan import STRATEGIES, TOUR_SOLVERS, PlanOptions
 
@@ -25,7 +27,7 @@ from planner.plan import STRATEGIES, TOUR_SOLVERS, PlanOptions
 USER_ERRORS = (InputError, PlanningError, MissionError)
 
 
-def _field_report(job: LocalJob, i: int) -> dict:
+def _field_report(job: LocalJob, i: int, spacing: float | None) -> dict:
     poly = job.fields[i]
     lon, lat = job.frame.to_geo([q.x for q in job.launches], [q.y for q in job.launches])
     return {
@@ -47,7 +49,30 @@ def _field_report(job: LocalJob, i: int) -> dict:
             }
             for k, q in enumerate(job.launches)
         ],
+        **_planner_figures(poly, spacing or job.field_properties[i].get("lane_spacing_m")),
     }
+
+
+def _planner_figures(poly, spacing: float | None) -> dict:
+    """Minimum altitude and, at a lane spacing, the decomposition's cells and MSA."""
+    alpha, theta = min_altitude(poly)
+    out = {
+        "min_altitude_m": round(alpha, 2),
+        # lanes run perpendicular to the altitude direction; as a compass bearing
+        "best_lane_bearing_deg": round((90.0 - math.degrees(theta + math.pi / 2)) % 180.0, 2),
+    }
+    if spacing:
+        dec = decompose(poly)
+        out.update(
+            lane_spacing_m=spacing,
+            lanes_estimate=math.ceil(alpha / spacing),
+            cells=len(dec.cells),
+            sum_min_altitude_m=round(dec.msa, 2),
+            lanes_estimate_decomposed=sum(
+                math.ceil(min_altitude(c)[0] / spacing) for c in dec.cells
+            ),
+        )
+    return out
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
@@ -55,7 +80,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     job = load(args.files)
     report = {
         "frame": {"lat0": round(job.frame.lat0, 9), "lon0": round(job.frame.lon0, 9)},
-        "fields": [_field_report(job, i) for i in range(len(job.fields))],
+        "fields": [_field_report(job, i, args.spacing) for i in range(len(job.fields))],
     }
     if args.json:
         print(json.dumps(report, indent=1))
@@ -67,6 +92,16 @@ def cmd_inspect(args: argparse.Namespace) -> int:
             f"field '{f['name']}': {f['area_m2']:.0f} m² ({f['area_ha']:.2f} ha), "
             f"perimeter {f['perimeter_m']:.0f} m, {f['vertices']} vertices, {f['holes']} holes"
         )
+        print(
+            f"  minimum altitude {f['min_altitude_m']:.0f} m, lanes best at bearing "
+            f"{f['best_lane_bearing_deg']:g}°"
+        )
+        if "cells" in f:
+            print(
+                f"  at {f['lane_spacing_m']:g} m spacing: {f['lanes_estimate']} lanes in one "
+                f"direction, {f['cells']} cells with sum of min altitudes "
+                f"{f['sum_min_altitude_m']:.0f} m ({f['lanes_estimate_decomposed']} lanes)"
+            )
     print(f"no-fly zones: {len(job.nofly)}")
     for q in report["fields"][0]["launch"]:
         hd = "" if q["heading_deg"] is None else f", heading {q['heading_deg']:g}°"
@@ -254,6 +289,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("files", nargs="+", metavar="FILE", help=".geojson/.json, .kml, .plan or .wkt")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    p.add_argument(
+        "--spacing",
+        type=_positive,
+        metavar="M",
+        help="lane spacing for the decomposition figures (default: the field's lane_spacing_m)",
+    )
     p.set_defaults(func=cmd_inspect)
 
     p = sub.add_parser(

@@ -23,6 +23,10 @@ def test_inspect_json_reports_every_field():
     assert abs(f["area_m2"] - 1503850.0) < 1503850.0 * 1e-3
     assert f["holes"] == 2 and len(f["nofly"]) == 1 and len(f["launch"]) == 3
     assert {"name", "area_m2", "perimeter_m", "vertices", "holes", "nofly", "launch"} <= set(f)
+    # planner figures at the field's own lane spacing (50 m)
+    assert f["lane_spacing_m"] == 50.0 and f["cells"] >= 1
+    assert f["sum_min_altitude_m"] <= f["min_altitude_m"] + 0.01
+    assert f["lanes_estimate"] == -(-f["min_altitude_m"] // 50)
 
 
 def test_inspect_text():
