@@ -14,8 +14,9 @@ from geo.errors import InputError
 from geo.job import LocalJob
 from geo.read import load
 from geo.validate import check_coordinate
-from missions.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP, PRESETS, preset
+from missions.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP, PRESETS
 from missions.errors import MissionError
+from missions.profile import load_profile
 from missions.run import plan_job, write_outputs
 from missions.vehicle import MissionSettings, turn_radius
 from planner.altitude import min_altitude
@@ -122,49 +123,101 @@ def _latlon(text: str, what: str, heading: bool) -> tuple[float, float, float | 
     return vals[0], vals[1], vals[2] if len(vals) == 3 else None
 
 
-def _settings_from(args: argparse.Namespace, job: LocalJob) -> tuple[PlanOptions, MissionSettings]:
-    """Plan options and mission settings from flags, field properties and defaults."""
+def _settings_from(
+    args: argparse.Namespace, job: LocalJob
+) -> tuple[PlanOptions, MissionSettings, float | None, dict]:
+    """Plan options, mission settings, endurance (s) and where each value came from.
+
+    Each value is taken from the first of: its flag, the --vehicle/--camera profile, the
+    field's properties, the default; `used` records the value and its source.
+    """
     props = job.field_properties[0]
-    altitude = args.altitude
-    trigger = args.trigger_distance
-    if args.camera:
-        cam = preset(args.camera).plan(
-            altitude_m=None if args.gsd else (altitude or 120.0),
-            gsd_cm=args.gsd,
-            front_overlap=DEFAULT_FRONT_OVERLAP
-            if args.front_overlap is None
-            else args.front_overlap,
-            side_overlap=DEFAULT_SIDE_OVERLAP if args.side_overlap is None else args.side_overlap,
+    used: dict[str, dict] = {}
+
+    def pick(name: str, *candidates: tuple[object, str]):
+        for value, source in candidates:
+            if value is not None:
+                used[name] = {"value": value, "source": source}
+                return value
+        return None
+
+    prof = load_profile(args.profile)
+    veh = prof.vehicle(args.vehicle) if args.vehicle else None
+    vsrc = f"vehicle '{args.vehicle}'"
+    airspeed = pick(
+        "airspeed_ms",
+        (args.airspeed, "--airspeed"),
+        (veh and veh.airspeed_ms, vsrc),
+        (15.0, "default"),
+    )
+    bank = pick(
+        "bank_deg", (args.bank, "--bank"), (veh and veh.max_bank_deg, vsrc), (30.0, "default")
+    )
+    wind = pick("wind_ms", (args.wind, "--wind"), (veh and veh.wind_ms, vsrc), (0.0, "default"))
+    if args.turn_radius is not None or (veh and veh.turn_radius_m):
+        radius = pick(
+            "turn_radius_m", (args.turn_radius, "--turn-radius"), (veh and veh.turn_radius_m, vsrc)
         )
-        altitude = cam.altitude_m
-        spacing = args.spacing or cam.lane_spacing_m
-        trigger = trigger or cam.trigger_distance_m
+    elif args.airspeed is not None or args.bank is not None or args.wind is not None or veh:
+        src = "from airspeed, bank and wind"
+        radius = pick("turn_radius_m", (turn_radius(airspeed, bank, wind), src))
+    else:
+        radius = pick(
+            "turn_radius_m",
+            (props.get("turn_radius_m"), "field property turn_radius_m"),
+            (turn_radius(airspeed, bank, wind), "default airspeed and bank"),
+        )
+    cam = None
+    if args.camera:
+        camera = prof.camera(args.camera)
+        front = DEFAULT_FRONT_OVERLAP if args.front_overlap is None else args.front_overlap
+        side = DEFAULT_SIDE_OVERLAP if args.side_overlap is None else args.side_overlap
+        cam = camera.plan(
+            altitude_m=None if args.gsd else (args.altitude or 120.0),
+            gsd_cm=args.gsd,
+            front_overlap=front,
+            side_overlap=side,
+        )
+        csrc = f"camera '{camera.name}', {cam.gsd_cm:.2f} cm/px, overlaps {front:g}/{side:g} %"
     elif args.gsd or args.front_overlap is not None or args.side_overlap is not None:
         raise MissionError("--gsd, --front-overlap and --side-overlap need --camera")
-    else:
-        spacing = args.spacing or props.get("lane_spacing_m")
+    altitude = pick(
+        "altitude_m",
+        (args.altitude, "--altitude"),
+        (cam and cam.altitude_m, cam and csrc),
+        (120.0, "default"),
+    )
+    spacing = pick(
+        "lane_spacing_m",
+        (args.spacing, "--spacing"),
+        (cam and cam.lane_spacing_m, cam and csrc),
+        (props.get("lane_spacing_m"), "field property lane_spacing_m"),
+    )
     if spacing is None:
         raise MissionError(
             "no lane spacing: give --spacing M or --camera NAME (the field has no lane_spacing_m)"
         )
-    if args.turn_radius is not None:
-        radius = args.turn_radius
-    elif args.airspeed is not None or args.bank is not None or args.wind:
-        radius = turn_radius(args.airspeed or 15.0, args.bank or 30.0, args.wind or 0.0)
-    else:
-        radius = props.get("turn_radius_m") or turn_radius(15.0, 30.0)
-    # a 3:2 sensor in landscape with equal front and side overlap triggers every 2/3 lane
-    trigger = trigger or float(spacing) * 2.0 / 3.0
+    trigger = pick(
+        "trigger_distance_m",
+        (args.trigger_distance, "--trigger-distance"),
+        (cam and cam.trigger_distance_m, cam and csrc),
+        # a 3:2 sensor in landscape with equal front and side overlap triggers every 2/3 lane
+        (float(spacing) * 2.0 / 3.0, "default: 2/3 of the lane spacing"),
+    )
+    endurance = pick(
+        "endurance_min", (args.endurance, "--endurance"), (veh and veh.endurance_min, vsrc)
+    )
     landing = None
     if args.landing:
         lat, lon, hd = _latlon(args.landing, "--landing", True)
+        if hd is None:
+            raise InputError(f"--landing '{args.landing}': give LAT,LON,HEADING")
         x, y = job.frame.to_local([lon], [lat])
-        heading = math.radians(90.0 - hd) if hd is not None else None
-        landing = (float(x[0]), float(y[0]), heading)
+        landing = (float(x[0]), float(y[0]), math.radians(90.0 - hd))
     settings = MissionSettings(
-        altitude_m=altitude or 120.0,
+        altitude_m=altitude,
         transit_altitude_m=args.transit_altitude,
-        airspeed_ms=args.airspeed or 15.0,
+        airspeed_ms=airspeed,
         trigger_distance_m=trigger,
         switch_distance_m=args.switch_distance,
         turn_step_deg=args.turn_step,
@@ -172,7 +225,7 @@ def _settings_from(args: argparse.Namespace, job: LocalJob) -> tuple[PlanOptions
         glide_slope_deg=args.glide_slope,
         photos_in_turns=args.photos_in_turns,
         max_items=args.max_items,
-        landing=None if landing is None or landing[2] is None else landing,
+        landing=landing,
     )
     options = PlanOptions(
         spacing=float(spacing),
@@ -183,20 +236,22 @@ def _settings_from(args: argparse.Namespace, job: LocalJob) -> tuple[PlanOptions
         tour_solver=args.tour_solver,
         min_lane_length=settings.switch_distance_m,
     )
-    return options, settings
+    return options, settings, None if endurance is None else endurance * 60.0, used
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plan missions for the job and write them to the output directory."""
     job = load(args.files)
-    options, settings = _settings_from(args, job)
+    options, settings, endurance_s, used = _settings_from(args, job)
     launches = []
     for text in args.launch:
         lat, lon, hd = _latlon(text, "--launch", True)
         x, y = job.frame.to_local([lon], [lat])
         launches.append((float(x[0]), float(y[0]), None if hd is None else math.radians(90.0 - hd)))
-    plan = plan_job(job, options, settings, launches, vehicles=args.vehicles)
-    info = write_outputs(plan, args.output)
+    plan = plan_job(
+        job, options, settings, launches, vehicles=args.vehicles, endurance_s=endurance_s
+    )
+    info = write_outputs(plan, args.output, used)
     if args.json:
         print(json.dumps(info, indent=1))
     else:
@@ -205,6 +260,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def _print_summary(info: dict, out: str) -> None:
+    for name, u in info["settings"].items():
+        v = u["value"]
+        print(
+            f"{name:>20} = {v:.4g}  ({u['source']})"
+            if isinstance(v, float)
+            else f"{name:>20} = {v}  ({u['source']})"
+        )
     print(
         f"{info['strategy']}: {info['cells']} cells, lane spacing {info['lane_spacing_m']:g} m, "
         f"turn radius {info['turn_radius_m']:g} m, "
@@ -313,7 +375,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="M",
         help="lane spacing in metres (default: from --camera, else the field's lane_spacing_m)",
     )
-    g.add_argument("--camera", metavar="NAME", help="camera preset: " + ", ".join(PRESETS))
+    g.add_argument(
+        "--camera",
+        metavar="NAME",
+        help="camera from --profile or the built-in presets: " + ", ".join(PRESETS),
+    )
     g.add_argument(
         "--gsd", type=_positive, metavar="CM", help="target ground sample distance (cm/px)"
     )
@@ -338,6 +404,23 @@ def build_parser() -> argparse.ArgumentParser:
         help="altitude of the launch and landing transits (survey altitude)",
     )
     g = p.add_argument_group("aircraft")
+    g.add_argument(
+        "--profile",
+        metavar="FILE",
+        help="TOML file of [vehicles.NAME] and [cameras.NAME] (adds to the bundled profiles)",
+    )
+    g.add_argument(
+        "--vehicle",
+        metavar="NAME",
+        help="vehicle profile: airspeed, bank, endurance (bundled: small-wing, survey-wing, "
+        "long-range-wing)",
+    )
+    g.add_argument(
+        "--endurance",
+        type=_positive,
+        metavar="MIN",
+        help="flight time the vehicle has (minutes); missions that need more are refused",
+    )
     g.add_argument(
         "--turn-radius",
         type=_positive,

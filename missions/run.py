@@ -95,8 +95,13 @@ def plan_job(
     settings: MissionSettings,
     launches: Sequence[tuple[float, float, float | None]] = (),
     vehicles: int = 1,
+    endurance_s: float | None = None,
 ) -> JobPlan:
-    """Plan the job: routes, missions and the project's own checks of them."""
+    """Plan the job: routes, missions and the project's own checks of them.
+
+    With an endurance, a vehicle whose sorties need longer flights is refused with the
+    shortfall (MissionError).
+    """
     t0 = time.perf_counter()
     if vehicles != 1:
         raise MissionError(
@@ -122,10 +127,25 @@ def plan_job(
         nofly=job.nofly,
         switch=settings.switch_distance_m,
     )
-    return JobPlan(job, options, settings, cover, (vp,), check, time.perf_counter() - t0)
+    plan = JobPlan(job, options, settings, cover, (vp,), check, time.perf_counter() - t0)
+    if endurance_s is not None:
+        _check_endurance(plan, endurance_s)
+    return plan
 
 
-def summary(plan: JobPlan) -> dict:
+def _check_endurance(plan: JobPlan, endurance_s: float) -> None:
+    """MissionError naming the vehicle, its longest sortie's flight time and the shortfall."""
+    for v, checked in zip(plan.vehicles, _per_vehicle(plan), strict=True):
+        longest = max(m["path_length_m"] for m in checked) / plan.settings.airspeed_ms
+        if longest > endurance_s:
+            raise MissionError(
+                f"vehicle {v.id} needs {longest / 60:.1f} min of flight but has "
+                f"{endurance_s / 60:.1f} min endurance (short by {(longest - endurance_s) / 60:.1f}"
+                " min): add vehicles (--vehicles), widen --spacing, or split the field"
+            )
+
+
+def summary(plan: JobPlan, used: dict | None = None) -> dict:
     """summary.json: the job's figures and one entry per vehicle."""
     settings, opts = plan.settings, plan.options
     vehicles = []
@@ -165,6 +185,7 @@ def summary(plan: JobPlan) -> dict:
         "hole_imaging_m": round(plan.check["hole_imaging_m"], 2),
         "nofly_m": round(plan.check["nofly_m"], 2),
         "runtime_s": round(plan.runtime_s, 3),
+        "settings": used or {},
         "vehicles": vehicles,
     }
 
@@ -177,13 +198,13 @@ def _per_vehicle(plan: JobPlan) -> list[list[dict]]:
     return out
 
 
-def write_outputs(plan: JobPlan, out_dir: str | Path) -> dict:
+def write_outputs(plan: JobPlan, out_dir: str | Path, used: dict | None = None) -> dict:
     """Write every file of the plan into out_dir atomically; returns the summary."""
     job, frame = plan.job, plan.job.frame
     nofly_ll = [
         [tuple(reversed(c)) for c in frame.geometry_to_geo(z).exterior.coords] for z in job.nofly
     ]
-    info = summary(plan)
+    info = summary(plan, used)
     geo_vehicles = []
     with OutputDir(out_dir) as stage:
         for v in plan.vehicles:
