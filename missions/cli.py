@@ -8,14 +8,26 @@ import math
 import sys
 import traceback
 from collections.abc import Sequence
+from pathlib import Path
 from typing import NoReturn
 
 from geo.errors import InputError
+from geo.frame import LocalFrame
 from geo.job import LocalJob
 from geo.read import load
 from geo.validate import check_coordinate
+from missions.atomic import write_text_atomic
 from missions.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP, PRESETS
 from missions.errors import MissionError
+from missions.formats import (
+    plan_geojson,
+    plan_kml,
+    read_plan_items,
+    read_waypoints,
+    write_plan,
+    write_waypoints,
+)
+from missions.geometry import imaging_spans, mission_polyline, span_polyline
 from missions.profile import load_profile
 from missions.run import plan_job, write_outputs
 from missions.vehicle import MissionSettings, turn_radius
@@ -256,6 +268,55 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print(json.dumps(info, indent=1))
     else:
         _print_summary(info, args.output)
+    return 0
+
+
+EXPORTS = ("waypoints", "plan", "geojson", "kml")
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Convert a mission file to another format."""
+    src = Path(args.file)
+    suffix = src.suffix.lower()
+    if suffix == ".plan":
+        items, doc = read_plan_items(src)
+        home = tuple(doc["mission"].get("plannedHomePosition") or (0.0, 0.0, 0.0))
+        cruise = float(doc["mission"].get("cruiseSpeed") or 15.0)
+    elif suffix == ".waypoints":
+        items, home = read_waypoints(src)
+        cruise = 15.0
+    else:
+        raise InputError(
+            f"{src}: unknown mission file type '{suffix}' (expected .plan, .waypoints)"
+        )
+    out = Path(args.output) if args.output else src.with_suffix("." + args.to)
+    if out.resolve() == src.resolve():
+        raise InputError(f"{out}: would overwrite the input; give -o")
+    if args.to == "waypoints":
+        write_waypoints(out, items, home)
+    elif args.to == "plan":
+        write_plan(out, items, home=home, cruise_speed=cruise)
+    else:
+        positional = [it for it in items if it.positional and (it.lat or it.lon)]
+        if not positional:
+            raise InputError(f"{src}: no positional mission item to draw")
+        frame = LocalFrame.around([it.lon for it in positional], [it.lat for it in positional])
+        pts, camera = mission_polyline(items, frame)
+        spans = imaging_spans(pts, camera, args.switch_distance, cascade=False)
+        layers = {
+            "vehicles": [
+                {
+                    "id": src.stem,
+                    "path": pts,
+                    "imaging": [span_polyline(pts, a, b) for a, b in spans],
+                }
+            ]
+        }
+        if args.to == "geojson":
+            write_text_atomic(out, json.dumps(plan_geojson(frame, **layers)))
+        else:
+            write_text_atomic(out, plan_kml(frame, **layers))
+    print(f"{src} -> {out} ({len(items)} items)")
     return 0
 
 
@@ -505,6 +566,25 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--photos-in-turns", action="store_true", help="keep the camera on in turns")
     p.add_argument("--json", action="store_true", help="also print summary.json on stdout")
     p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser(
+        "export",
+        help="convert a .plan or .waypoints mission to another format",
+        description="Convert a mission: QGroundControl .plan <-> Mission Planner .waypoints, or "
+        "draw it as GeoJSON / KML (flight path and imaging legs).",
+        formatter_class=_Help,
+    )
+    p.add_argument("file", metavar="FILE", help="a .plan or .waypoints mission")
+    p.add_argument("--to", choices=EXPORTS, required=True, help="output format")
+    p.add_argument("-o", "--output", metavar="PATH", help="output file (default: FILE.<to>)")
+    p.add_argument(
+        "--switch-distance",
+        type=_non_negative,
+        default=25.0,
+        metavar="M",
+        help="camera switch model for the imaging legs drawn (PX4 runs items this far early)",
+    )
+    p.set_defaults(func=cmd_export)
     return ap
 
 

@@ -97,3 +97,30 @@ def test_failed_plan_leaves_an_existing_output_dir_as_it_was(tmp_path):
     r = run("plan", DATA / "thesis-spiral.geojson", "-o", out, "--max-items", "5")
     assert r.returncode == 2
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+
+
+def test_export_round_trip_and_drawings(tmp_path):
+    out = tmp_path / "out"
+    assert run("plan", DATA / "thesis-spiral.geojson", "-o", out).returncode == 0
+    plan = out / "vehicle-1.plan"
+    wp = tmp_path / "m.waypoints"
+    back = tmp_path / "m.plan"
+    assert run("export", plan, "--to", "waypoints", "-o", wp).returncode == 0
+    assert run("export", wp, "--to", "plan", "-o", back).returncode == 0
+    items = json.loads(plan.read_text())["mission"]["items"]
+    assert json.loads(back.read_text())["mission"]["items"] == items
+    for fmt in ("kml", "geojson"):
+        r = run("export", plan, "--to", fmt, "-o", tmp_path / f"m.{fmt}")
+        assert r.returncode == 0, r.stderr
+    gj = json.loads((tmp_path / "m.geojson").read_text())
+    assert {f["properties"]["role"] for f in gj["features"]} == {"path", "imaging"}
+
+
+def test_export_errors(tmp_path):
+    bad = tmp_path / "m.txt"
+    bad.write_text("x")
+    r = run("export", bad, "--to", "kml")
+    assert r.returncode == 2 and "unknown mission file type '.txt'" in r.stderr
+    r = run("export", tmp_path / "none.plan", "--to", "kml")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert not list(tmp_path.glob("*.kml"))
