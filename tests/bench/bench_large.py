@@ -1,0 +1,85 @@
+"""Large-field benchmark: a 1000 ha field with 20 holes at 25 m spacing (about 2000 lanes).
+
+    .venv/bin/python tests/bench/bench_large.py [--spacing 25] [--holes 20] [--solver local]
+
+Prints the time of each planner stage and the peak memory (ru_maxrss) of the process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from shapely.geometry import Polygon
+from shapely.geometry.polygon import orient
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+from planner.coverage import coverage_fraction, length_over  # noqa: E402
+from planner.layout import min_turn_layout  # noqa: E402
+from planner.plan import PlanOptions, plan_coverage  # noqa: E402
+
+
+def large_field(n_holes: int, seed: int = 7) -> Polygon:
+    """An irregular ~1000 ha field (about 3.6 x 2.9 km) with small square and round holes."""
+    rng = np.random.default_rng(seed)
+    ext = [
+        (0, 0),
+        (3600, -200),
+        (3900, 1500),
+        (3500, 2900),
+        (1800, 2700),
+        (300, 3000),
+        (-300, 1400),
+    ]
+    outer = Polygon(ext)
+    holes: list[Polygon] = []
+    while len(holes) < n_holes:
+        x, y = rng.uniform(200, 3400), rng.uniform(200, 2600)
+        r = rng.uniform(30, 90)
+        h = Polygon([(x - r, y - r), (x + r, y - r), (x + r, y + r), (x - r, y + r)])
+        if rng.random() < 0.5:
+            h = h.centroid.buffer(r, 8)
+        if outer.buffer(-50).contains(h) and all(h.distance(o) > 60 for o in holes):
+            holes.append(h)
+    return orient(Polygon(outer.exterior.coords, [h.exterior.coords for h in holes]), 1.0)
+
+
+def main() -> int:
+    """Plan the large field and print where the time goes."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--spacing", type=float, default=25.0)
+    ap.add_argument("--radius", type=float, default=40.0)
+    ap.add_argument("--holes", type=int, default=20)
+    ap.add_argument("--solver", default="local", choices=("local", "fast-tsp"))
+    a = ap.parse_args()
+    field = large_field(a.holes)
+    print(f"field {field.area / 1e4:.0f} ha, {len(field.interiors)} holes, spacing {a.spacing} m")
+    t0 = time.perf_counter()
+    lay = min_turn_layout(field, a.spacing, None)
+    t_layout = time.perf_counter() - t0
+    opts = PlanOptions(a.spacing, a.radius, tour_solver=a.solver, min_lane_length=25.0)
+    t0 = time.perf_counter()
+    cover, route = plan_coverage([field], (-400.0, -400.0, 0.0), opts)
+    total = time.perf_counter() - t0
+    holes = Polygon(field.interiors[0]) if field.interiors else None
+    print(f"layout (decomposition + sweep + baseline): {t_layout:.2f} s, {len(lay.lanes)} lanes")
+    print(f"whole plan: {total:.2f} s (tour {route.metrics.get('runtime_s', 0):.2f} s)")
+    print(f"transects {len(route.transects)}, cells {len(cover.cells)}")
+    print(
+        f"length {route.total_length / 1000:.1f} km, coverage "
+        f"{coverage_fraction(field, cover.lanes, a.spacing):.4f}"
+    )
+    if holes is not None:
+        print(f"lane length over hole 1: {length_over(cover.lanes, holes):.3f} m")
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak memory {peak_mb:.0f} MB")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
