@@ -362,26 +362,26 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action) or text
 
 
-def _positive(text: str) -> float:
-    """A number > 0 (argparse type)."""
+def _number(text: str, *, strict: bool) -> float:
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text}")
+    if not (math.isfinite(v) and (v > 0 if strict else v >= 0)):
+        raise argparse.ArgumentTypeError(
+            f"must be a number {'>' if strict else '>='} 0, got {text}"
+        )
     return v
+
+
+def _positive(text: str) -> float:
+    """A number > 0 (argparse type)."""
+    return _number(text, strict=True)
 
 
 def _non_negative(text: str) -> float:
     """A number >= 0 (argparse type)."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text}")
-    return v
+    return _number(text, strict=False)
 
 
 def _count(text: str) -> int:

@@ -20,7 +20,15 @@ import numpy as np
 import shapely
 from lxml import etree
 from shapely.affinity import translate
-from shapely.geometry import LineString, MultiLineString, MultiPolygon, Polygon, box, mapping
+from shapely.geometry import (
+    LineString,
+    MultiLineString,
+    MultiPolygon,
+    Point,
+    Polygon,
+    box,
+    mapping,
+)
 from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 
@@ -435,15 +443,22 @@ def _plan_features(
     vehicles: Sequence[Mapping[str, Any]],
     nofly: Sequence[BaseGeometry],
     field: BaseGeometry | None,
+    launches: Sequence[Mapping[str, Any]] = (),
+    cell_vehicles: Sequence[Any] = (),
 ) -> list[tuple[dict[str, Any], BaseGeometry]]:
     """(properties, lon/lat geometry) of every feature of the plan, in drawing order."""
+    if cell_vehicles and len(cell_vehicles) != len(cells):
+        raise MissionError(f"{len(cell_vehicles)} cell vehicles given for {len(cells)} cells")
     out: list[tuple[dict[str, Any], BaseGeometry]] = []
     if field is not None:
         out.append(({"role": "field"}, _to_lonlat(frame, field)))
     for k, zone in enumerate(nofly):
         out.append(({"role": "nofly", "index": k}, _to_lonlat(frame, zone)))
     for k, cell in enumerate(cells):
-        out.append(({"role": "cell", "index": k}, _to_lonlat(frame, cell)))
+        props: dict[str, Any] = {"role": "cell", "index": k}
+        if cell_vehicles:
+            props["vehicle"] = cell_vehicles[k]
+        out.append((props, _to_lonlat(frame, cell)))
     for k, lane in enumerate(lanes):
         out.append(({"role": "lane", "index": k}, _to_lonlat(frame, _line(lane))))
     for v in vehicles:
@@ -456,6 +471,20 @@ def _plan_features(
         if segments:
             imaging = _to_lonlat(frame, MultiLineString(segments))
             out.append(({"role": "imaging", "vehicle": vid}, imaging))
+    for k, q in enumerate(launches):
+        lon, lat = frame.to_geo(np.array([float(q["x"])]), np.array([float(q["y"])]))
+        heading = q.get("heading")
+        props = {
+            "role": "launch",
+            "index": k,
+            "id": q.get("id"),
+            "vehicle": q.get("vehicle"),
+            # Degrees clockwise from north, as launch points are given in field files.
+            "heading_deg": None
+            if heading is None
+            else round((90.0 - math.degrees(float(heading))) % 360.0, 3),
+        }
+        out.append((props, Point(float(lon[0]), float(lat[0]))))
     return out
 
 
@@ -467,17 +496,23 @@ def plan_geojson(
     vehicles: Sequence[Mapping[str, Any]] = (),
     nofly: Sequence[BaseGeometry] = (),
     field: BaseGeometry | None = None,
+    launches: Sequence[Mapping[str, Any]] = (),
+    cell_vehicles: Sequence[Any] = (),
 ) -> dict[str, Any]:
     """The plan as a GeoJSON FeatureCollection in lon/lat; each feature's ``role`` says what it is.
 
     Inputs are in `frame`'s local metres: shapely polygons for `cells`, `nofly` and `field`,
-    ((x, y), (x, y)) segments for `lanes`, and per vehicle a dict ``{"id", "path": (k, 2)
-    array, "imaging": [segments or (m, 2) arrays]}``. Roles: field, nofly, cell, lane (these
-    with an ``index``), path and imaging (with ``vehicle``, the vehicle's id).
+    ((x, y), (x, y)) segments for `lanes`, per vehicle a dict ``{"id", "path": (k, 2)
+    array, "imaging": [segments or (m, 2) arrays]}``, and per launch point a dict ``{"x", "y",
+    "heading" (radians CCW from +x, or None), "id", "vehicle"}``. Roles: field, nofly, cell,
+    lane (these with an ``index``), path and imaging (with ``vehicle``, the vehicle's id) and
+    launch (a Point with ``index``, ``id``, ``vehicle`` and ``heading_deg``, clockwise from
+    north). `cell_vehicles`, if given, holds each cell's vehicle id (the cell's ``vehicle``).
     """
+    feats = _plan_features(frame, cells, lanes, vehicles, nofly, field, launches, cell_vehicles)
     features = [
         {"type": "Feature", "properties": props, "geometry": _geometry_json(geom)}
-        for props, geom in _plan_features(frame, cells, lanes, vehicles, nofly, field)
+        for props, geom in feats
     ]
     return {"type": "FeatureCollection", "features": features}
 
@@ -530,11 +565,12 @@ def _kml_geometry(parent: etree._Element, geom: BaseGeometry) -> None:
         ls = _sub(parent, "LineString")
         _sub(ls, "tessellate", "1")
         _sub(ls, "coordinates", _kml_coords(geom.coords))
+    elif isinstance(geom, Point):
+        _sub(_sub(parent, "Point"), "coordinates", _kml_coords(geom.coords))
     elif hasattr(geom, "geoms"):
         multi = _sub(parent, "MultiGeometry")
         for g in geom.geoms:
             _kml_geometry(multi, g)
-    # Points (a degenerate cut at the antimeridian) have nothing to draw.
 
 
 def plan_kml(
@@ -545,9 +581,11 @@ def plan_kml(
     vehicles: Sequence[Mapping[str, Any]] = (),
     nofly: Sequence[BaseGeometry] = (),
     field: BaseGeometry | None = None,
+    launches: Sequence[Mapping[str, Any]] = (),
+    cell_vehicles: Sequence[Any] = (),
 ) -> str:
     """The plan_geojson content as KML 2.2 for Google Earth, styled by role and vehicle."""
-    features = _plan_features(frame, cells, lanes, vehicles, nofly, field)
+    features = _plan_features(frame, cells, lanes, vehicles, nofly, field, launches, cell_vehicles)
     kml = etree.Element(f"{{{KML_NS}}}kml", nsmap={None: KML_NS})
     doc = _sub(kml, "Document")
     _sub(doc, "name", "swathwing plan")
@@ -555,7 +593,11 @@ def plan_kml(
     _style(doc, "nofly", _kml_color("ff0000"), 2, fill=_kml_color("ff0000", 0x66))
     _style(doc, "cell", _kml_color("ffffff", 0xB0), 1)
     _style(doc, "lane", _kml_color("c0c0c0", 0x80), 1)
-    vehicle_ids = list(dict.fromkeys(p["vehicle"] for p, _ in features if "vehicle" in p))
+    _style(doc, "launch", _kml_color("000000"), 2)
+    # Path colours follow the flown paths only, so that cells and launches do not shift them.
+    vehicle_ids = list(
+        dict.fromkeys(p["vehicle"] for p, _ in features if p["role"] in ("path", "imaging"))
+    )
     style_of = {}
     for k, vid in enumerate(vehicle_ids):
         rgb = _PALETTE[k % len(_PALETTE)]
@@ -570,6 +612,7 @@ def plan_kml(
         "lane": "Lanes",
         "path": "Flight paths",
         "imaging": "Imaging legs",
+        "launch": "Launch points",
     }
     for props, geom in features:
         role = props["role"]
@@ -577,9 +620,12 @@ def plan_kml(
             folders[role] = _sub(doc, "Folder")
             _sub(folders[role], "name", titles[role])
         mark = _sub(folders[role], "Placemark")
-        if "vehicle" in props:
+        if role in ("path", "imaging"):
             _sub(mark, "name", f"vehicle {props['vehicle']} {role}")
             _sub(mark, "styleUrl", f"#{role}-{style_of[props['vehicle']]}")
+        elif role == "launch":
+            _sub(mark, "name", f"launch {props['id'] or props['index']}")
+            _sub(mark, "styleUrl", "#launch")
         else:
             _sub(mark, "name", f"{role} {props['index']}" if "index" in props else role)
             _sub(mark, "styleUrl", f"#{role}")
@@ -587,7 +633,7 @@ def plan_kml(
         for key, value in props.items():
             d = _sub(data, "Data")
             d.set("name", key)
-            _sub(d, "value", str(value))
+            _sub(d, "value", "" if value is None else str(value))
         _kml_geometry(mark, geom)
     return etree.tostring(kml, xml_declaration=True, encoding="UTF-8", pretty_print=True).decode(
         "utf-8"
