@@ -28,6 +28,7 @@ from missions.formats import (
     write_waypoints,
 )
 from missions.geometry import imaging_spans, mission_polyline, span_polyline
+from missions.preview import render_html, render_png
 from missions.profile import load_profile
 from missions.run import plan_job, write_outputs
 from missions.vehicle import MissionSettings, turn_radius
@@ -263,11 +264,21 @@ def cmd_plan(args: argparse.Namespace) -> int:
     plan = plan_job(
         job, options, settings, launches, vehicles=args.vehicles, endurance_s=endurance_s
     )
-    info = write_outputs(plan, args.output, used)
+    info = write_outputs(plan, args.output, used, preview=not args.no_preview)
     if args.json:
         print(json.dumps(info, indent=1))
     else:
         _print_summary(info, args.output)
+    return 0
+
+
+def cmd_preview(args: argparse.Namespace) -> int:
+    """Draw an output directory as preview.png (and preview.html)."""
+    out = Path(args.dir)
+    written = [render_png(out, Path(args.output) if args.output else None)]
+    if args.html:
+        written.append(render_html(out))
+    print("written: " + ", ".join(map(str, written)))
     return 0
 
 
@@ -565,7 +576,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument("--photos-in-turns", action="store_true", help="keep the camera on in turns")
     p.add_argument("--json", action="store_true", help="also print summary.json on stdout")
+    p.add_argument("--no-preview", action="store_true", help="do not draw preview.png")
     p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser(
+        "preview",
+        help="draw a plan's output directory as a PNG map (and an offline HTML map)",
+        description="Draw DIR/plan.geojson and DIR/summary.json (written by swathwing plan) as "
+        "DIR/preview.png: field, holes, no-fly zones, cells by vehicle, lanes, turns, launch "
+        "points, scale bar, north arrow and per-vehicle figures. --html also writes "
+        "DIR/preview.html, a self-contained page (pan, zoom, layer toggles) that opens offline.",
+        formatter_class=_Help,
+    )
+    p.add_argument("dir", metavar="DIR", help="output directory of swathwing plan")
+    p.add_argument("-o", "--output", metavar="PNG", help="PNG path (default: DIR/preview.png)")
+    p.add_argument("--html", action="store_true", help="also write DIR/preview.html")
+    p.set_defaults(func=cmd_preview)
 
     p = sub.add_parser(
         "export",

@@ -10,7 +10,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from shapely.geometry import Polygon
 from shapely.ops import unary_union
 
 from geo.job import LocalJob
@@ -21,6 +20,7 @@ from missions.errors import MissionError
 from missions.formats import plan_geojson, plan_kml, write_plan, write_waypoints
 from missions.geometry import imaging_spans, mission_polyline, span_polyline
 from missions.item import MissionItem
+from missions.preview import render_png
 from missions.vehicle import MissionSettings
 from planner.path import Pose
 from planner.plan import Coverage, PlanOptions, plan_coverage
@@ -55,6 +55,15 @@ class JobPlan:
     vehicles: tuple[VehiclePlan, ...]
     check: dict
     runtime_s: float
+
+    @property
+    def cell_vehicles(self) -> list[int]:
+        """The vehicle that flies each cell."""
+        owner = {}
+        for v in self.vehicles:
+            for t in v.route.transects:
+                owner.setdefault(t.cell, v.id)
+        return [owner.get(k, self.vehicles[0].id) for k in range(len(self.cover.cells))]
 
 
 def resolve_launches(
@@ -174,6 +183,7 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
             }
         )
     return {
+        "field": ", ".join(plan.job.field_names),
         "strategy": opts.strategy,
         "lane_spacing_m": round(opts.spacing, 3),
         "turn_radius_m": round(opts.turn_radius, 3),
@@ -198,7 +208,9 @@ def _per_vehicle(plan: JobPlan) -> list[list[dict]]:
     return out
 
 
-def write_outputs(plan: JobPlan, out_dir: str | Path, used: dict | None = None) -> dict:
+def write_outputs(
+    plan: JobPlan, out_dir: str | Path, used: dict | None = None, preview: bool = True
+) -> dict:
     """Write every file of the plan into out_dir atomically; returns the summary."""
     job, frame = plan.job, plan.job.frame
     nofly_ll = [
@@ -236,9 +248,17 @@ def write_outputs(plan: JobPlan, out_dir: str | Path, used: dict | None = None) 
             lanes=lanes,
             vehicles=geo_vehicles,
             nofly=job.nofly,
-            field=field if isinstance(field, Polygon) else None,
+            field=field,
+            launches=[
+                {"x": v.launch[0], "y": v.launch[1], "heading": v.launch[2], "id": str(v.id)}
+                | {"vehicle": v.id}
+                for v in plan.vehicles
+            ],
+            cell_vehicles=plan.cell_vehicles,
         )
         (stage / "plan.geojson").write_text(json.dumps(plan_geojson(frame, **kw)))
         (stage / "plan.kml").write_text(plan_kml(frame, **kw))
         (stage / "summary.json").write_text(json.dumps(info, indent=1) + "\n")
+        if preview:
+            render_png(stage)
     return info

@@ -56,7 +56,14 @@ def test_plan_writes_every_file(tmp_path):
     info = json.loads(r.stdout)
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(
-        ["vehicle-1.plan", "vehicle-1.waypoints", "plan.geojson", "plan.kml", "summary.json"]
+        [
+            "vehicle-1.plan",
+            "vehicle-1.waypoints",
+            "plan.geojson",
+            "plan.kml",
+            "summary.json",
+            "preview.png",
+        ]
     )
     assert info["coverage_fraction"] >= 0.995 and info["vehicles"][0]["transects"] > 0
     assert info == json.loads((out / "summary.json").read_text())
