@@ -282,6 +282,66 @@ def cmd_preview(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Bars:
+    """One progress line per vehicle on a terminal; silent when not on one or with --quiet."""
+
+    def __init__(self, sysids: Sequence[int], enabled: bool) -> None:
+        self.rows = {s: "waiting" for s in sysids}
+        self.enabled = enabled
+        self.drawn = False
+
+    def __call__(self, sysid: int, stage: str, done: int, total: int) -> None:
+        """Update vehicle `sysid`'s line."""
+        if not self.enabled:
+            return
+        width = 30
+        fill = int(width * done / total) if total else (width if stage == "done" else 0)
+        self.rows[sysid] = f"[{'#' * fill}{'.' * (width - fill)}] {stage} {done}/{total}"
+        if self.drawn:
+            sys.stderr.write(f"\x1b[{len(self.rows)}F")
+        for s, row in self.rows.items():
+            sys.stderr.write(f"\x1b[2Kvehicle sysid {s:3d} {row}\n")
+        sys.stderr.flush()
+        self.drawn = True
+
+
+def cmd_upload(args: argparse.Namespace) -> int:
+    """Upload vehicle-<k>.plan to each vehicle, read it back and compare."""
+    from missions.upload import load_plans, upload_team
+
+    sysids = {}
+    for text in args.sysid:
+        k, sep, ident = text.partition("=")
+        if not sep or not k.isdigit() or not ident.isdigit():
+            raise InputError(f"--sysid '{text}': expected K=ID (vehicle k to sysid ID)")
+        sysids[int(k)] = int(ident)
+    plans, fences = load_plans(args.dir, sysids, args.sortie)
+    bars = _Bars(sorted(plans), sys.stderr.isatty() and not args.quiet)
+    results = upload_team(
+        plans,
+        args.connect,
+        via=args.via,
+        fence=fences if args.fence else None,
+        clear=args.clear,
+        set_current=args.set_current,
+        timeout_s=args.timeout,
+        progress=bars,
+    )
+    print(f"{'sysid':>5} {'items':>6} {'fence':>6} {'seconds':>8}  result")
+    for r in results:
+        verdict = "verified" if r.ok else f"FAILED: {r.error}"
+        print(f"{r.sysid:5d} {r.items:6d} {r.fence_items:6d} {r.seconds:8.2f}  {verdict}")
+    failed = [r for r in results if not r.ok]
+    if failed:
+        print(
+            f"swathwing: error: {len(failed)} of {len(results)} vehicles not verified: "
+            + ", ".join(f"sysid {r.sysid}" for r in failed),
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
 EXPORTS = ("waypoints", "plan", "geojson", "kml")
 
 
@@ -592,6 +652,58 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", metavar="PNG", help="PNG path (default: DIR/preview.png)")
     p.add_argument("--html", action="store_true", help="also write DIR/preview.html")
     p.set_defaults(func=cmd_preview)
+
+    p = sub.add_parser(
+        "upload",
+        help="upload each vehicle's mission over MAVLink, read it back and compare",
+        description="Upload DIR/vehicle-<k>.plan to the vehicle whose HEARTBEAT sysid is k (or "
+        "--sysid k=ID), on one shared link or one link per vehicle, all vehicles in parallel; "
+        "read every mission back and compare it item by item. Exit status 0 only if every "
+        "vehicle's mission is verified. PX4 SITL multi-vehicle: instance i has sysid i+1 and "
+        "its API link on udpin:127.0.0.1:14540+i. A telemetry radio: /dev/ttyUSB0,57600.",
+        formatter_class=_Help,
+    )
+    p.add_argument("dir", metavar="DIR", help="output directory of swathwing plan")
+    p.add_argument(
+        "--connect",
+        action="append",
+        required=True,
+        metavar="URL",
+        help="pymavlink connection (udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
+        "DEVICE[,BAUD]); repeat for one link per vehicle",
+    )
+    p.add_argument(
+        "--sysid",
+        action="append",
+        default=[],
+        metavar="K=ID",
+        help="send vehicle-K.plan to sysid ID (default: sysid K)",
+    )
+    p.add_argument(
+        "--sortie",
+        type=_count,
+        metavar="J",
+        help="upload sortie J of vehicles whose work was split into sorties",
+    )
+    p.add_argument(
+        "--via", choices=("pymavlink", "mavsdk"), default="pymavlink", help="MAVLink implementation"
+    )
+    p.add_argument(
+        "--fence",
+        action="store_true",
+        help="also upload the no-fly zones as exclusion geofence polygons",
+    )
+    p.add_argument("--clear", action="store_true", help="clear the vehicle's mission first")
+    p.add_argument("--set-current", action="store_true", help="set the current item to 0")
+    p.add_argument(
+        "--timeout",
+        type=_positive,
+        default=10.0,
+        metavar="S",
+        help="seconds to wait for each vehicle's heartbeat",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_upload)
 
     p = sub.add_parser(
         "export",

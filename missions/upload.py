@@ -1,0 +1,1087 @@
+"""Upload missions to MAVLink autopilots and prove they arrived: one vehicle or a team.
+
+The MAVLink mission protocol (https://mavlink.io/en/services/mission.html) over pymavlink,
+MAVLink 2, ``common`` dialect:
+
+- upload: MISSION_COUNT -> the vehicle asks for each item (MISSION_REQUEST_INT, or the legacy
+  MISSION_REQUEST) -> we answer with MISSION_ITEM_INT -> MISSION_ACK;
+- readback: MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_REQUEST_INT per item ->
+  MISSION_ITEM_INT -> our MISSION_ACK; the items read back are compared with what was sent, on the
+  wire values (params and z as float32, x/y as int32).
+
+A vehicle is known by the sysid of its HEARTBEAT, never by the order of ports or links. A team is
+served in parallel: one reader thread per link hands each vehicle's messages to that vehicle's
+worker thread. `upload_team` is what the CLI calls; `download` reads one vehicle's mission.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import queue
+import re
+import socket
+import struct
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, NamedTuple
+
+# Must be set before pymavlink is imported: mavutil picks the wire protocol from it.
+os.environ["MAVLINK20"] = "1"
+
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+
+# If pymavlink was imported earlier (MAVLink 1), the environment and mavutil's dialect now
+# disagree, and mavutil's users (mavwp too) would mix the two: bring mavutil in line.
+mavutil.set_dialect("common")
+
+from missions.errors import MissionError  # noqa: E402
+from missions.item import (  # noqa: E402
+    FRAME_GLOBAL,
+    FRAME_GLOBAL_INT,
+    FRAME_GLOBAL_RELATIVE_ALT,
+    FRAME_GLOBAL_RELATIVE_ALT_INT,
+    FRAME_GLOBAL_TERRAIN_ALT,
+    FRAME_GLOBAL_TERRAIN_ALT_INT,
+    MISSION_TYPE_FENCE,
+    MISSION_TYPE_MISSION,
+    NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+    MissionItem,
+)
+
+GCS_SYSID = 255
+GCS_COMPID = mavlink2.MAV_COMP_ID_MISSIONPLANNER  # 190
+HEARTBEAT_PERIOD_S = 1.0
+DEFAULT_SERIAL_BAUD = 57600  # SiK telemetry radios
+
+Ring = Sequence[tuple[float, float]]
+"""A polygon ring as (lat, lon) vertices in degrees, listed once or closed."""
+
+Progress = Callable[[int, str, int, int], None]
+"""progress(sysid, stage, done, total). Stages, in order: "connect" (0/0 until the vehicle's
+heartbeat, then 1/1), "upload" and "verify" (items done of mission + fence items), then "done" or
+"failed". Calls are serialised (never two at once), so a renderer need not be thread-safe."""
+
+# frame -> its _INT variant (x/y as degE7 integers); other frames go on the wire unchanged.
+_INT_FRAME = {
+    FRAME_GLOBAL: FRAME_GLOBAL_INT,
+    FRAME_GLOBAL_RELATIVE_ALT: FRAME_GLOBAL_RELATIVE_ALT_INT,
+    FRAME_GLOBAL_TERRAIN_ALT: FRAME_GLOBAL_TERRAIN_ALT_INT,
+    FRAME_GLOBAL_INT: FRAME_GLOBAL_INT,
+    FRAME_GLOBAL_RELATIVE_ALT_INT: FRAME_GLOBAL_RELATIVE_ALT_INT,
+    FRAME_GLOBAL_TERRAIN_ALT_INT: FRAME_GLOBAL_TERRAIN_ALT_INT,
+}
+# _INT frame -> the frame MissionItem and the .plan use.
+_PLAIN_FRAME = {
+    FRAME_GLOBAL_INT: FRAME_GLOBAL,
+    FRAME_GLOBAL_RELATIVE_ALT_INT: FRAME_GLOBAL_RELATIVE_ALT,
+    FRAME_GLOBAL_TERRAIN_ALT_INT: FRAME_GLOBAL_TERRAIN_ALT,
+}
+
+_MISSION_MESSAGES = frozenset(
+    {
+        "MISSION_REQUEST",
+        "MISSION_REQUEST_INT",
+        "MISSION_ACK",
+        "MISSION_COUNT",
+        "MISSION_ITEM",
+        "MISSION_ITEM_INT",
+        "MISSION_CURRENT",
+        "COMMAND_ACK",
+        "STATUSTEXT",
+    }
+)
+
+
+class UploadError(MissionError):
+    """A mission transfer failed: timeout, a vehicle's NACK, or a readback that differs."""
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Mission protocol timeouts (MAVLink's defaults) and when to give up on a silent vehicle.
+
+    MISSION_COUNT waits `first_s` for the first request (the vehicle may be preparing its
+    storage) and is resent up to `retries` times: a vehicle that never answers fails after
+    `give_up_s` = (retries + 1) * first_s. Every other request (REQUEST_LIST, REQUEST_INT,
+    CLEAR_ALL, SET_CURRENT: cheap and idempotent for the vehicle) is resent every `item_s` until
+    the vehicle answers or has been silent for `give_up_s`. During an upload the vehicle drives:
+    it asks again for what it missed, on its own timer (PX4 every 0.25 s, MAVSDK 0.5 s); resending
+    items there would only restart that timer, so we wait, and restart the transfer with a new
+    MISSION_COUNT after 2 * first_s of silence (the vehicle has likely given up: PX4 does at 5 s).
+    A lost final ACK is waited for (retries + 1) * item_s, resending the last item (PX4 acks a
+    repeated last item again); after that the readback decides. A readback the vehicle drops
+    (MAVSDK's server gives up after 5 requests of one item) is started again after 2 * first_s
+    of silence, at most `retries` times.
+    """
+
+    first_s: float = 1.5
+    item_s: float = 0.25
+    retries: int = 5
+
+    @property
+    def give_up_s(self) -> float:
+        """Silence after which an exchange fails."""
+        return (self.retries + 1) * self.first_s
+
+
+@dataclass(frozen=True)
+class UploadResult:
+    """What happened to one vehicle: `ok` only if its whole mission (and fence) read back equal."""
+
+    sysid: int
+    ok: bool
+    items: int  # mission items in the plan
+    seconds: float  # clear + upload + readback + set current, after the heartbeat was heard
+    error: str | None = None
+    fence_items: int = 0
+    link: str = ""  # the connection the vehicle was found on
+
+
+class WireItem(NamedTuple):
+    """A mission item as MISSION_ITEM_INT carries it (params and z float32, x/y int32)."""
+
+    seq: int
+    frame: int
+    command: int
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: int
+    y: int
+    z: float
+    mission_type: int
+
+
+# ----------------------------------------------------------------------------- wire values
+
+
+def _f32(value: float, what: str) -> float:
+    try:
+        return struct.unpack("<f", struct.pack("<f", float(value)))[0]
+    except (OverflowError, struct.error) as e:
+        raise MissionError(f"{what} = {value!r} does not fit a float32") from e
+
+
+def _int32(value: float, scale: float, what: str) -> int:
+    v = round(value * scale)
+    if not -(2**31) <= v < 2**31:
+        raise MissionError(f"{what} = {value!r} does not fit the int32 of MISSION_ITEM_INT")
+    return v
+
+
+def _xy(value: float, frame: int, what: str) -> int:
+    if frame in _INT_FRAME:
+        if not math.isfinite(value):
+            raise MissionError(f"{what} is {value!r}: a global-frame item needs a position")
+        return _int32(value, 1e7, what)
+    # Non-global frames (MAV_FRAME_MISSION: DO_ items) carry param5/6 as plain integers; NaN is
+    # "unused" there and int32 has no NaN, so it goes as 0.
+    return _int32(value, 1.0, what) if math.isfinite(value) else 0
+
+
+def to_wire(
+    items: Sequence[MissionItem], mission_type: int = MISSION_TYPE_MISSION
+) -> list[WireItem]:
+    """The MISSION_ITEM_INT values for these items (frames as their _INT variants)."""
+    out = []
+    for seq, it in enumerate(items):
+        where = f"item {seq}"
+        frame = _INT_FRAME.get(int(it.frame), int(it.frame))
+        p = [_f32(v, f"{where} param{k + 1}") for k, v in enumerate(it.params)]
+        out.append(
+            WireItem(
+                seq=seq,
+                frame=frame,
+                command=int(it.command),
+                # The first item is marked current, as QGroundControl does (MAVSDK insists).
+                current=int(seq == 0),
+                autocontinue=int(bool(it.autocontinue)),
+                param1=p[0],
+                param2=p[1],
+                param3=p[2],
+                param4=p[3],
+                x=_xy(it.lat, frame, f"{where} latitude"),
+                y=_xy(it.lon, frame, f"{where} longitude"),
+                z=_f32(it.alt, f"{where} altitude"),
+                mission_type=mission_type,
+            )
+        )
+    return out
+
+
+def from_wire(w: WireItem) -> MissionItem:
+    """The MissionItem a wire item stands for (frames back to the plain variants of the .plan)."""
+    frame = _PLAIN_FRAME.get(w.frame, w.frame)
+    scale = 1e-7 if w.frame in _INT_FRAME else 1.0
+    return MissionItem(
+        command=w.command,
+        params=(w.param1, w.param2, w.param3, w.param4),
+        lat=w.x * scale,
+        lon=w.y * scale,
+        alt=w.z,
+        frame=frame,
+        autocontinue=bool(w.autocontinue),
+    )
+
+
+def _same(a: float, b: float) -> bool:
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
+def _command_name(command: int) -> str:
+    entry = mavlink2.enums["MAV_CMD"].get(command)
+    return entry.name.removeprefix("MAV_CMD_") if entry else f"command {command}"
+
+
+def compare(sent: Sequence[WireItem], got: Sequence[WireItem], what: str = "mission") -> str | None:
+    """None if the vehicle holds exactly what was sent, else where and how it differs."""
+    if len(got) != len(sent):
+        return f"{what} readback has {len(got)} items, {len(sent)} were sent"
+    for s, g in zip(sent, got, strict=True):
+        diffs = []
+        if _INT_FRAME.get(g.frame, g.frame) != s.frame:
+            diffs.append(f"frame sent {s.frame}, read {g.frame}")
+        for field in ("command", "autocontinue", "x", "y"):
+            if getattr(g, field) != getattr(s, field):
+                diffs.append(f"{field} sent {getattr(s, field)}, read {getattr(g, field)}")
+        for field in ("param1", "param2", "param3", "param4", "z"):
+            a, b = getattr(s, field), _f32(getattr(g, field), field)
+            if not _same(a, b):
+                diffs.append(f"{field} sent {a!r}, read {b!r}")
+        if diffs:
+            return (
+                f"{what} readback differs at item {s.seq} ({_command_name(s.command)}): "
+                + "; ".join(diffs)
+            )
+    return None
+
+
+# ----------------------------------------------------------------------------- fences and plans
+
+
+def fence_items(polygons: Sequence[Ring]) -> list[MissionItem]:
+    """FENCE items for no-fly polygons: one NAV_FENCE_POLYGON_VERTEX_EXCLUSION per vertex."""
+    out = []
+    for k, ring in enumerate(polygons):
+        pts = [(float(p[0]), float(p[1])) for p in ring]
+        if len(pts) > 1 and pts[0] == pts[-1]:
+            pts.pop()  # the protocol lists each vertex once
+        if len(pts) < 3:
+            raise MissionError(f"no-fly zone {k} has {len(pts)} distinct vertices; at least 3")
+        for lat, lon in pts:
+            if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+                raise MissionError(f"no-fly zone {k}: vertex ({lat}, {lon}) is not a lat/lon")
+            out.append(
+                MissionItem(
+                    command=NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+                    params=(float(len(pts)), 0.0, 0.0, 0.0),
+                    lat=lat,
+                    lon=lon,
+                    alt=0.0,
+                    frame=FRAME_GLOBAL,
+                )
+            )
+    return out
+
+
+def fence_from_plan(doc: Mapping[str, Any]) -> list[list[tuple[float, float]]]:
+    """The exclusion polygons ((lat, lon) rings) of a parsed QGroundControl .plan's geoFence."""
+    fence = doc.get("geoFence") or {}
+    rings = []
+    for k, poly in enumerate(fence.get("polygons") or []):
+        if not isinstance(poly, Mapping) or poly.get("inclusion", False):
+            continue  # inclusion fences are not no-fly zones
+        pts = poly.get("polygon")
+        if not isinstance(pts, list) or not all(isinstance(p, list) and len(p) >= 2 for p in pts):
+            raise MissionError(f"geoFence polygon {k}: 'polygon' is not a list of [lat, lon]")
+        rings.append([(float(p[0]), float(p[1])) for p in pts])
+    return rings
+
+
+_VEHICLE_PLAN = re.compile(r"vehicle-(\d+)(?:-sortie-(\d+))?\.plan")
+
+
+def load_plans(
+    out_dir: str | os.PathLike[str],
+    sysids: Mapping[int, int] | None = None,
+    sortie: int | None = None,
+) -> tuple[dict[int, list[MissionItem]], dict[int, list[list[tuple[float, float]]]]]:
+    """Read OUT_DIR/vehicle-<k>.plan for every k: (sysid -> items, sysid -> no-fly rings).
+
+    Vehicle k goes to sysid k unless `sysids` maps k to another id. A vehicle whose work was
+    split takes vehicle-<k>-sortie-<sortie>.plan; without `sortie` that is an error.
+    """
+    from missions.formats import read_plan_items
+
+    sysids = dict(sysids or {})
+    root = Path(out_dir)
+    if not root.is_dir():
+        raise MissionError(f"{root}: not a directory")
+    matches = [
+        (int(m.group(1)), None if m.group(2) is None else int(m.group(2)), p)
+        for p in root.iterdir()
+        if (m := _VEHICLE_PLAN.fullmatch(p.name)) and p.is_file()
+    ]
+    split = sorted({k for k, j, _ in matches if j is not None})
+    if split and sortie is None:
+        raise MissionError(
+            f"{root}: vehicle {split[0]}'s work is split into sorties; upload one with --sortie J"
+        )
+    # a vehicle flown in one sortie takes part in sortie 1 only
+    found = sorted(
+        (k, p) for k, j, p in matches if j == sortie or (j is None and sortie in (None, 1))
+    )
+    if not found:
+        what = f"sortie {sortie}" if sortie is not None else "vehicle-<k>.plan files"
+        raise MissionError(f"{root}: no {what}")
+    unknown = sorted(set(sysids) - {k for k, _ in found})
+    if unknown:
+        raise MissionError(f"--sysid names vehicle {unknown[0]}, but {root} has no such plan")
+    plans: dict[int, list[MissionItem]] = {}
+    fences: dict[int, list[list[tuple[float, float]]]] = {}
+    for k, path in found:
+        sysid = sysids.get(k, k)
+        if not 1 <= sysid <= 254:
+            raise MissionError(f"vehicle {k}: sysid {sysid} is not in 1..254")
+        if sysid in plans:
+            raise MissionError(f"two plans go to sysid {sysid}")
+        items, doc = read_plan_items(path)
+        plans[sysid] = items
+        fences[sysid] = fence_from_plan(doc)
+    return plans, fences
+
+
+# ----------------------------------------------------------------------------- links
+
+
+def _open(url: str) -> Any:
+    kw = dict(source_system=GCS_SYSID, source_component=GCS_COMPID, dialect="common")
+    try:
+        if ":" not in url or url.startswith("/dev/") or url.upper().startswith("COM"):
+            # Serial: DEVICE or DEVICE,BAUD (MAVProxy's spelling; a colon would read as UDP).
+            dev, _, baud = url.partition(",")
+            return mavutil.mavlink_connection(dev, baud=int(baud or DEFAULT_SERIAL_BAUD), **kw)
+        return mavutil.mavlink_connection(url, **kw)
+    except (OSError, ValueError) as e:
+        raise MissionError(f"cannot open link {url!r}: {e}") from e
+
+
+class Link:
+    """One MAVLink connection: our 1 Hz GCS heartbeat, and a reader thread that hands each
+    vehicle's mission messages to that vehicle's inbox."""
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self._conn = _open(url)
+        # mavutil connections are not thread-safe: a udpin link adds each new sender to the set
+        # that write() iterates. Receiving and sending take turns (neither blocks under it).
+        self._io_lock = threading.Lock()
+        self._state = threading.Condition()
+        self._vehicles: dict[int, int] = {}  # sysid -> compid of its autopilot
+        self._inboxes: dict[int, queue.SimpleQueue[Any]] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"mavlink {url}", daemon=True)
+        self._thread.start()
+
+    def __enter__(self) -> Link:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the reader and close the connection."""
+        self._stop.set()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        with contextlib.suppress(OSError):
+            self._conn.close()
+
+    @property
+    def address(self) -> tuple[str, int] | None:
+        """The local address of a UDP or TCP link (e.g. the port `udpin:127.0.0.1:0` got)."""
+        sock = getattr(self._conn, "port", None)
+        try:
+            return sock.getsockname() if isinstance(sock, socket.socket) else None
+        except OSError:
+            return None
+
+    @property
+    def vehicles(self) -> dict[int, int]:
+        """The vehicles heard so far: sysid -> compid of the autopilot."""
+        with self._state:
+            return dict(self._vehicles)
+
+    def wait_vehicle(self, sysid: int, timeout_s: float) -> int | None:
+        """Wait for the autopilot heartbeat of `sysid`; its compid, or None after `timeout_s`."""
+        deadline = time.monotonic() + timeout_s
+        with self._state:
+            while sysid not in self._vehicles:
+                left = deadline - time.monotonic()
+                if left <= 0 or self._stop.is_set():
+                    return None
+                self._state.wait(min(left, 0.1))
+            return self._vehicles[sysid]
+
+    def inbox(self, sysid: int) -> queue.SimpleQueue[Any]:
+        """The queue that receives the mission messages of `sysid` from now on."""
+        with self._state:
+            return self._inboxes.setdefault(sysid, queue.SimpleQueue())
+
+    def send(self, msg: Any) -> None:
+        """Send one message (thread-safe: vehicles on a shared link send from their threads)."""
+        # A dead link shows up as timeouts, reported by the transfer.
+        with self._io_lock, contextlib.suppress(OSError):
+            self._conn.mav.send(msg)
+
+    def _heartbeat(self) -> None:
+        self.send(
+            mavlink2.MAVLink_heartbeat_message(
+                mavlink2.MAV_TYPE_GCS,
+                mavlink2.MAV_AUTOPILOT_INVALID,
+                0,
+                0,
+                mavlink2.MAV_STATE_ACTIVE,
+                3,
+            )
+        )
+
+    def _run(self) -> None:
+        conn = self._conn
+        next_hb = 0.0
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if now >= next_hb:
+                self._heartbeat()
+                next_hb = now + HEARTBEAT_PERIOD_S
+            try:
+                with self._io_lock:
+                    msg = conn.recv_msg()
+                if msg is None:
+                    conn.select(0.05)
+                    continue
+            except (OSError, ValueError):
+                if self._stop.is_set():
+                    return
+                time.sleep(0.05)  # serial unplugged, socket error: keep beating, report timeouts
+                continue
+            self._dispatch(msg)
+
+    def _dispatch(self, msg: Any) -> None:
+        kind = msg.get_type()
+        src = msg.get_srcSystem()
+        if kind == "HEARTBEAT":
+            # Only autopilots count as vehicles: not GCSs, not cameras or gimbals
+            # (MAV_AUTOPILOT_INVALID); not our own echo.
+            if (
+                msg.type != mavlink2.MAV_TYPE_GCS
+                and msg.autopilot != mavlink2.MAV_AUTOPILOT_INVALID
+                and src != GCS_SYSID
+            ):
+                with self._state:
+                    if src not in self._vehicles:
+                        self._vehicles[src] = msg.get_srcComponent()
+                        self._state.notify_all()
+            return
+        if kind not in _MISSION_MESSAGES:
+            return
+        target = getattr(msg, "target_system", 0)
+        tcomp = getattr(msg, "target_component", 0)
+        if target not in (0, GCS_SYSID) or tcomp not in (0, GCS_COMPID):
+            return  # addressed to another ground station
+        box = self._inboxes.get(src)
+        if box is not None:
+            box.put(msg)
+
+
+# ----------------------------------------------------------------------------- protocol
+
+
+def _result_name(result: int) -> str:
+    entry = mavlink2.enums["MAV_MISSION_RESULT"].get(result)
+    return f"{entry.name} ({entry.description.rstrip('.')})" if entry else f"result {result}"
+
+
+_KIND = {MISSION_TYPE_MISSION: "mission", MISSION_TYPE_FENCE: "fence"}
+
+
+class _Vehicle:
+    """The mission protocol with one vehicle (its sysid and autopilot compid) on one link."""
+
+    def __init__(self, link: Link, sysid: int, compid: int, timing: Timing) -> None:
+        self.link = link
+        self.sysid = sysid
+        self.compid = compid
+        self.timing = timing
+        self._inbox = link.inbox(sysid)
+        self.status: str | None = None  # the vehicle's last STATUSTEXT, for error messages
+
+    def _send(self, factory: type, *args: Any) -> None:
+        self.link.send(factory(self.sysid, self.compid, *args))
+
+    def _next(self, kinds: frozenset[str], timeout_s: float) -> Any | None:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            try:
+                msg = self._inbox.get(timeout=left)
+            except queue.Empty:
+                return None
+            kind = msg.get_type()
+            if kind == "STATUSTEXT":
+                self.status = msg.text
+                continue
+            if kind in kinds and msg.get_srcComponent() == self.compid:
+                return msg
+
+    def _drain(self) -> None:
+        # Leftovers of an earlier exchange (duplicates, late answers) must not be read as answers.
+        while True:
+            try:
+                msg = self._inbox.get_nowait()
+            except queue.Empty:
+                return
+            if msg.get_type() == "STATUSTEXT":
+                self.status = msg.text
+
+    def _timeout(self, what: str) -> UploadError:
+        said = f" (vehicle said: {self.status!r})" if self.status else ""
+        return UploadError(
+            f"timeout: {what}: no answer from the vehicle for {self.timing.give_up_s:g} s{said}"
+        )
+
+    def _ask(
+        self,
+        send: Callable[[], None],
+        answer: Callable[[Any], Any | None],
+        kinds: frozenset[str],
+        what: str,
+    ) -> Any:
+        """Send, and resend every item_s, until `answer(msg)` returns a value; give up after
+        give_up_s without one. `answer` may raise (a NACK)."""
+        t = self.timing
+        give_up = time.monotonic() + t.give_up_s
+        while True:
+            send()
+            resend = min(time.monotonic() + t.item_s, give_up)
+            while (left := resend - time.monotonic()) > 0:
+                msg = self._next(kinds, left)
+                if msg is not None and (value := answer(msg)) is not None:
+                    return value
+            if time.monotonic() >= give_up:
+                raise self._timeout(what)
+
+    def _nack(self, msg: Any, mtype: int, what: str) -> None:
+        if msg.type != mavlink2.MAV_MISSION_ACCEPTED:
+            raise UploadError(f"vehicle refused {what}: {_result_name(msg.type)}")
+
+    def clear(self, mtype: int) -> None:
+        """MISSION_CLEAR_ALL, confirmed by the vehicle's MISSION_ACK."""
+        what = f"to clear its {_KIND[mtype]}"
+
+        def answer(msg: Any) -> bool | None:
+            if msg.mission_type != mtype:
+                return None
+            self._nack(msg, mtype, what)
+            return True
+
+        self._drain()
+        self._ask(
+            lambda: self._send(mavlink2.MAVLink_mission_clear_all_message, mtype),
+            answer,
+            frozenset({"MISSION_ACK"}),
+            f"MISSION_CLEAR_ALL ({_KIND[mtype]})",
+        )
+
+    def upload(self, wire: Sequence[WireItem], report: Callable[[int], None]) -> bool:
+        """Send the items; True if the vehicle's final ACK came, False if it was lost after the
+        vehicle had asked for every item (the readback decides then)."""
+        t = self.timing
+        n = len(wire)
+        mtype = wire[0].mission_type
+        kind = _KIND[mtype]
+        kinds = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"})
+        self._drain()
+
+        def count() -> None:
+            self._send(mavlink2.MAVLink_mission_count_message, n, mtype)
+
+        count()
+        start = heard = time.monotonic()
+        last_count = start
+        sends = [0] * n
+        highest = -1  # the highest seq the vehicle asked for
+        last = -1  # the last item we sent
+        while True:
+            now = time.monotonic()
+            if highest == n - 1:
+                # Waiting for the final ACK: repeat the last item (PX4 acks it again).
+                wait = t.item_s
+                if now - heard > (t.retries + 1) * t.item_s:
+                    return False
+            elif highest < 0:
+                wait = t.first_s - (now - last_count)
+                if wait <= 0:
+                    if now - start >= t.give_up_s:
+                        raise self._timeout(f"MISSION_COUNT ({n} {kind} items)")
+                    count()
+                    last_count = now
+                    continue
+            else:
+                if now - heard >= t.give_up_s:
+                    raise self._timeout(f"{kind} upload stopped at item {highest + 1} of {n}")
+                if now - max(heard, last_count) >= 2 * t.first_s:
+                    count()  # the vehicle has likely dropped the transfer: start it again
+                    last_count = now
+                wait = t.item_s
+            msg = self._next(kinds, wait)
+            if msg is None:
+                if highest == n - 1:
+                    self._send_item(wire[n - 1])
+                continue
+            if msg.mission_type != mtype:
+                continue
+            if msg.get_type() == "MISSION_ACK":
+                if msg.type == mavlink2.MAV_MISSION_ACCEPTED:
+                    if highest == n - 1:
+                        return True
+                    continue  # a late ACK of an earlier exchange (a clear, a duplicate)
+                where = (
+                    f"at item {last} ({_command_name(wire[last].command)})"
+                    if last >= 0
+                    else f"at MISSION_COUNT ({n} items)"
+                )
+                raise UploadError(f"vehicle rejected the {kind}: {_result_name(msg.type)} {where}")
+            seq = msg.seq
+            if not 0 <= seq < n:
+                raise UploadError(f"vehicle asked for {kind} item {seq} of a {n}-item upload")
+            heard = time.monotonic()
+            sends[seq] += 1
+            if sends[seq] > 10 * (t.retries + 1):
+                raise UploadError(f"vehicle keeps asking for {kind} item {seq}; giving up")
+            self._send_item(wire[seq])
+            last = seq
+            if seq > highest:
+                highest = seq
+                report(seq + 1)
+
+    def _send_item(self, w: WireItem) -> None:
+        self._send(
+            mavlink2.MAVLink_mission_item_int_message,
+            w.seq,
+            w.frame,
+            w.command,
+            w.current,
+            w.autocontinue,
+            w.param1,
+            w.param2,
+            w.param3,
+            w.param4,
+            w.x,
+            w.y,
+            w.z,
+            w.mission_type,
+        )
+
+    def download(self, mtype: int, report: Callable[[int], None]) -> list[WireItem]:
+        """Read the vehicle's mission (or fence) item by item."""
+        for _ in range(self.timing.retries):
+            got = self._download_once(mtype, report)
+            if got is not None:
+                return got
+        # The last try may not restart: it gives up after give_up_s of silence.
+        got = self._download_once(mtype, report, last=True)
+        assert got is not None
+        return got
+
+    def _download_once(
+        self, mtype: int, report: Callable[[int], None], last: bool = False
+    ) -> list[WireItem] | None:
+        """One readback transfer; None if the vehicle fell silent for 2 * first_s mid-transfer
+        (it has likely dropped the transfer, as MAVSDK's server does after 5 retries of one item:
+        the caller starts a new one)."""
+        t = self.timing
+        kind = _KIND[mtype]
+        self._drain()
+
+        def answer(msg: Any) -> Any | None:
+            if msg.mission_type != mtype:
+                return None
+            if msg.get_type() == "MISSION_ACK":
+                if msg.type == mavlink2.MAV_MISSION_ACCEPTED:
+                    return None  # a late ACK of our own upload
+                raise UploadError(f"vehicle refused the {kind} readback: {_result_name(msg.type)}")
+            return msg
+
+        count = self._ask(
+            lambda: self._send(mavlink2.MAVLink_mission_request_list_message, mtype),
+            answer,
+            frozenset({"MISSION_COUNT", "MISSION_ACK"}),
+            f"MISSION_REQUEST_LIST ({kind})",
+        ).count
+        item_kinds = frozenset({"MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"})
+        out: list[WireItem] = []
+
+        def request(seq: int) -> None:
+            self._send(mavlink2.MAVLink_mission_request_int_message, seq, mtype)
+
+        heard = time.monotonic()
+        rewind: int | None = None  # where an old item that came in late says the vehicle is
+        if count:
+            request(0)
+        while len(out) < count:
+            seq = len(out)
+            msg = self._next(item_kinds, t.item_s)
+            if msg is None:
+                silent = time.monotonic() - heard
+                if silent >= t.give_up_s:
+                    raise self._timeout(f"{kind} readback stopped at item {seq} of {count}")
+                if silent >= 2 * t.first_s and not last:
+                    return None
+                # A late duplicate of an old request moves MAVSDK's server back to that item,
+                # and it then serves only the one after it: an old item that came in late says
+                # so, and the vehicle is walked forward again from there.
+                start = rewind if rewind is not None and rewind < seq else seq
+                for j in range(start, seq + 1):
+                    request(j)
+                rewind = None
+                continue
+            if msg.mission_type != mtype:
+                continue
+            if msg.get_type() == "MISSION_ACK":
+                if msg.type != mavlink2.MAV_MISSION_ACCEPTED:
+                    raise UploadError(
+                        f"vehicle refused the {kind} readback: {_result_name(msg.type)} "
+                        f"at item {seq}"
+                    )
+                continue  # a late ACK of our own upload
+            heard = time.monotonic()
+            if msg.seq == seq:
+                out.append(_wire_of(msg, mtype))
+                report(seq + 1)
+                if seq + 1 < count:
+                    request(seq + 1)
+            elif msg.seq < seq:
+                rewind = msg.seq + 1
+        self._send(mavlink2.MAVLink_mission_ack_message, mavlink2.MAV_MISSION_ACCEPTED, mtype)
+        return out
+
+    def set_current(self, seq: int = 0) -> None:
+        """Make `seq` the current item: MISSION_SET_CURRENT (confirmed by MISSION_CURRENT),
+        alternating with MAV_CMD_DO_SET_MISSION_CURRENT for vehicles that only take the command."""
+        sent = [0]
+
+        def send() -> None:
+            if sent[0] % 2 == 0:
+                self._send(mavlink2.MAVLink_mission_set_current_message, seq)
+            else:
+                self._send(
+                    mavlink2.MAVLink_command_long_message,
+                    mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT,
+                    sent[0] // 2,  # confirmation: counts the resends of the command
+                    float(seq),
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                )
+            sent[0] += 1
+
+        def answer(msg: Any) -> bool | None:
+            if msg.get_type() == "MISSION_CURRENT":
+                return True if msg.seq == seq else None
+            if msg.command != mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
+                return None
+            if msg.result == mavlink2.MAV_RESULT_ACCEPTED:
+                return True
+            return None  # unsupported or denied: MISSION_SET_CURRENT may still answer
+
+        self._drain()
+        self._ask(
+            send,
+            answer,
+            frozenset({"MISSION_CURRENT", "COMMAND_ACK"}),
+            f"setting the current item to {seq}",
+        )
+
+
+def _wire_of(msg: Any, mtype: int) -> WireItem:
+    x, y = msg.x, msg.y
+    if msg.get_type() == "MISSION_ITEM":
+        # A vehicle without MISSION_ITEM_INT: float lat/lon, scaled here to compare as degE7.
+        scale = 1e7 if msg.frame in _INT_FRAME else 1.0
+        x, y = round(x * scale), round(y * scale)
+    return WireItem(
+        seq=msg.seq,
+        frame=msg.frame,
+        command=msg.command,
+        current=msg.current,
+        autocontinue=msg.autocontinue,
+        param1=msg.param1,
+        param2=msg.param2,
+        param3=msg.param3,
+        param4=msg.param4,
+        x=x,
+        y=y,
+        z=msg.z,
+        mission_type=mtype,
+    )
+
+
+# ----------------------------------------------------------------------------- team
+
+
+class _Reporter:
+    """Throttled, serialised progress calls for one vehicle."""
+
+    _lock = threading.Lock()
+
+    def __init__(self, sysid: int, total: int, progress: Progress | None) -> None:
+        self.sysid = sysid
+        self.total = total
+        self.progress = progress
+        self.step = max(1, total // 100)
+        self._last = (None, -1)
+
+    def __call__(self, stage: str, done: int, total: int | None = None) -> None:
+        if self.progress is None:
+            return
+        total = self.total if total is None else total
+        prev_stage, prev_done = self._last
+        if stage == prev_stage and done != total and done - prev_done < self.step:
+            return
+        self._last = (stage, done)
+        with _Reporter._lock:
+            self.progress(self.sysid, stage, done, total)
+
+
+def _normalise_fences(
+    plans: Mapping[int, Sequence[MissionItem]],
+    fence: Mapping[int, Sequence[Ring]] | Sequence[Ring] | None,
+) -> dict[int, list[MissionItem]]:
+    if fence is None:
+        return {}
+    if isinstance(fence, Mapping):
+        return {s: fence_items(fence[s]) for s in plans if fence.get(s)}
+    items = fence_items(fence)
+    return {s: items for s in plans} if items else {}
+
+
+def _check_plans(plans: Mapping[int, Sequence[MissionItem]]) -> dict[int, list[WireItem]]:
+    wires = {}
+    for sysid, items in plans.items():
+        if not 1 <= int(sysid) <= 254:
+            raise MissionError(f"sysid {sysid} is not in 1..254")
+        if not items:
+            raise MissionError(f"vehicle sysid {sysid}: the mission has no items")
+        try:
+            wires[int(sysid)] = to_wire(items)
+        except MissionError as e:
+            raise MissionError(f"vehicle sysid {sysid}: {e}") from None
+    return wires
+
+
+def _find(links: Sequence[Link], sysid: int, deadline: float) -> tuple[Link, int] | None:
+    while True:
+        for link in links:
+            compid = link.vehicles.get(sysid)
+            if compid is not None:
+                return link, compid
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return None
+        # Block on the first link; other links are polled again every 50 ms.
+        links[0].wait_vehicle(sysid, min(left, 0.05))
+
+
+def _serve(
+    sysid: int,
+    links: Sequence[Link],
+    wire: list[WireItem],
+    fence_wire: list[WireItem],
+    *,
+    clear: bool,
+    set_current: bool,
+    deadline: float,
+    timing: Timing,
+    report: _Reporter,
+) -> UploadResult:
+    n, nf = len(wire), len(fence_wire)
+    report("connect", 0, 0)
+    found = _find(links, sysid, deadline)
+    if found is None:
+        heard = sorted({s for link in links for s in link.vehicles})
+        return UploadResult(
+            sysid,
+            False,
+            n,
+            0.0,
+            f"no heartbeat from sysid {sysid} on any link (heard: "
+            f"{', '.join(map(str, heard)) or 'no vehicle'})",
+            nf,
+        )
+    link, compid = found
+    report("connect", 1, 1)
+    t0 = time.monotonic()
+    v = _Vehicle(link, sysid, compid, timing)
+    try:
+        if clear:
+            v.clear(MISSION_TYPE_MISSION)
+            if fence_wire:
+                v.clear(MISSION_TYPE_FENCE)
+        report("upload", 0)
+        v.upload(wire, lambda k: report("upload", k))
+        if fence_wire:
+            v.upload(fence_wire, lambda k: report("upload", n + k))
+        report("verify", 0)
+        got = v.download(MISSION_TYPE_MISSION, lambda k: report("verify", k))
+        if (err := compare(wire, got, "mission")) is not None:
+            raise UploadError(err)
+        if fence_wire:
+            got = v.download(MISSION_TYPE_FENCE, lambda k: report("verify", n + k))
+            if (err := compare(fence_wire, got, "fence")) is not None:
+                raise UploadError(err)
+        if set_current:
+            v.set_current(0)
+    except MissionError as e:
+        report("failed", 0)
+        return UploadResult(sysid, False, n, time.monotonic() - t0, str(e), nf, link.url)
+    report("done", n + nf)
+    return UploadResult(sysid, True, n, time.monotonic() - t0, None, nf, link.url)
+
+
+def upload_team(
+    plans: Mapping[int, Sequence[MissionItem]],
+    urls: Sequence[str | Link],
+    *,
+    via: Literal["pymavlink", "mavsdk"] = "pymavlink",
+    fence: Mapping[int, Sequence[Ring]] | Sequence[Ring] | None = None,
+    clear: bool = False,
+    set_current: bool = False,
+    timeout_s: float = 10.0,
+    progress: Progress | None = None,
+    timing: Timing | None = None,
+) -> list[UploadResult]:
+    """Upload each vehicle's mission (sysid -> items) in parallel and read it back; one result
+    per vehicle, in sysid order. A vehicle is `ok` only if everything read back equal.
+
+    `urls`: pymavlink connection strings (udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT,
+    tcpin:..., DEVICE[,BAUD]) or open `Link`s, shared or one per vehicle; each vehicle is found
+    by its heartbeat's sysid on whichever link carries it. `fence`: no-fly polygons ((lat, lon)
+    rings), the same for all or per sysid, uploaded as MAV_MISSION_TYPE_FENCE. `clear`:
+    MISSION_CLEAR_ALL first; `set_current`: make item 0 current after the readback.
+    `timeout_s`: how long to wait for each vehicle's heartbeat. `progress`: see `Progress`.
+    `timing`: protocol timeouts (for the MAVSDK backend only its give-up time, MAVSDK keeps its
+    own timeouts). Raises MissionError for bad input (plans, URLs), never for a vehicle's
+    failure: that is in its result.
+    """
+    if not urls:
+        raise MissionError("no connection given")
+    wires = _check_plans(plans)
+    fences = {
+        s: to_wire(items, MISSION_TYPE_FENCE)
+        for s, items in _normalise_fences(plans, fence).items()
+    }
+    sysids = sorted(wires)
+    reporters = {s: _Reporter(s, len(wires[s]) + len(fences.get(s, [])), progress) for s in sysids}
+    if via == "mavsdk":
+        from missions.upload_mavsdk import upload_team_mavsdk
+
+        if any(isinstance(u, Link) for u in urls):
+            raise MissionError("the MAVSDK backend takes URLs, not open links")
+        return upload_team_mavsdk(
+            wires,
+            fences,
+            [str(u) for u in urls],
+            clear=clear,
+            set_current=set_current,
+            timeout_s=timeout_s,
+            reporters=reporters,
+            give_up_s=(timing or Timing()).give_up_s,
+        )
+    if via != "pymavlink":
+        raise MissionError(f"unknown upload backend {via!r} (pymavlink or mavsdk)")
+    timing = timing or Timing()
+    links: list[Link] = []
+    opened: list[Link] = []  # ours to close; a caller's Link stays open
+    try:
+        for u in urls:
+            if isinstance(u, Link):
+                links.append(u)
+            else:
+                opened.append(Link(u))
+                links.append(opened[-1])
+        deadline = time.monotonic() + timeout_s
+        results: dict[int, UploadResult] = {}
+
+        def work(s: int) -> None:
+            try:
+                results[s] = _serve(
+                    s,
+                    links,
+                    wires[s],
+                    fences.get(s, []),
+                    clear=clear,
+                    set_current=set_current,
+                    deadline=deadline,
+                    timing=timing,
+                    report=reporters[s],
+                )
+            except Exception as e:  # a bug must not pass for a vehicle's success
+                results[s] = UploadResult(s, False, len(wires[s]), 0.0, f"internal error: {e!r}")
+
+        threads = [
+            threading.Thread(target=work, args=(s,), name=f"vehicle {s}", daemon=True)
+            for s in sysids
+        ]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+        return [results[s] for s in sysids]
+    finally:
+        for link in opened:
+            link.close()
+
+
+def download(
+    conn: str | Link,
+    sysid: int,
+    *,
+    mission_type: int = MISSION_TYPE_MISSION,
+    via: Literal["pymavlink", "mavsdk"] = "pymavlink",
+    timeout_s: float = 10.0,
+    timing: Timing | None = None,
+) -> list[MissionItem]:
+    """The mission (or fence) vehicle `sysid` holds, read over `conn` (a URL or an open Link)."""
+    if via == "mavsdk":
+        from missions.upload_mavsdk import download_mavsdk
+
+        if isinstance(conn, Link):
+            raise MissionError("the MAVSDK backend takes a URL, not an open link")
+        give_up_s = (timing or Timing()).give_up_s
+        wire = download_mavsdk(conn, sysid, mission_type, timeout_s, give_up_s)
+        return [from_wire(w) for w in wire]
+    link = conn if isinstance(conn, Link) else Link(conn)
+    try:
+        compid = link.wait_vehicle(sysid, timeout_s)
+        if compid is None:
+            raise UploadError(f"no heartbeat from sysid {sysid} on {link.url} in {timeout_s:g} s")
+        v = _Vehicle(link, sysid, compid, timing or Timing())
+        return [from_wire(w) for w in v.download(mission_type, lambda k: None)]
+    finally:
+        if link is not conn:
+            link.close()

@@ -1,0 +1,345 @@
+"""The second upload backend: MAVSDK's MissionRaw (mavsdk 4.x native binding).
+
+Same contract as the pymavlink backend in `missions.upload`: every vehicle found by its heartbeat
+sysid, mission (and fence) uploaded, read back and compared on the wire values; a vehicle is ok
+only if the readback equals what was sent. MAVSDK runs the protocol itself (its own timeouts and
+retries); it reports a vehicle's NACK as a MissionRawResult, named here after the MAV_MISSION_*
+result it stands for.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, TypeVar
+
+from mavsdk import Configuration, LogLevel, Mavsdk, log_subscribe
+from mavsdk.plugins.mission_raw import (
+    MissionItem as RawItem,
+)
+from mavsdk.plugins.mission_raw import (
+    MissionPlan,
+    MissionRaw,
+    MissionRawError,
+    MissionRawResult,
+)
+
+from missions.errors import MissionError
+from missions.item import MISSION_TYPE_FENCE, MISSION_TYPE_MISSION
+from missions.upload import (
+    GCS_COMPID,
+    GCS_SYSID,
+    UploadError,
+    UploadResult,
+    WireItem,
+    compare,
+)
+
+# What MAVSDK makes of the vehicle's MAV_MISSION_* NACKs (MAVSDK's mission transfer code).
+_NACK_OF = {
+    MissionRawResult.TOO_MANY_MISSION_ITEMS: "MAV_MISSION_NO_SPACE",
+    MissionRawResult.DENIED: "MAV_MISSION_DENIED",
+    MissionRawResult.UNSUPPORTED: "MAV_MISSION_UNSUPPORTED",
+    MissionRawResult.INVALID_SEQUENCE: "MAV_MISSION_INVALID_SEQUENCE",
+    MissionRawResult.CURRENT_INVALID: "MAV_MISSION_ERROR",
+    MissionRawResult.MISSION_TYPE_NOT_CONSISTENT: "MAV_MISSION_INVALID",
+    MissionRawResult.PROTOCOL_ERROR: "MAV_MISSION_ERROR",
+    MissionRawResult.TRANSFER_CANCELLED: "MAV_MISSION_OPERATION_CANCELLED",
+}
+_KIND = {MISSION_TYPE_MISSION: "mission", MISSION_TYPE_FENCE: "fence"}
+# MAVSDK answers on its own timeouts; this only guards against a callback that never comes.
+_GUARD_S = 60.0
+_TRANSFERS = 6  # like the pymavlink backend: the first try and 5 retries
+_RETRY_ON = frozenset({MissionRawResult.TIMEOUT})
+T = TypeVar("T")
+
+
+def _log(level: LogLevel, message: str, file: str | None, line: int) -> bool:
+    # MAVSDK prints its debug and info chatter to stdout, which would garble the progress bars;
+    # warnings and errors still go through its own printing.
+    # Dropped progress callbacks (MAVSDK's queue is bounded) only thin out the bar's updates.
+    return level < LogLevel.WARN or message.startswith("Dropping subscription callbacks")
+
+
+def mavsdk_url(url: str) -> str:
+    """The MAVSDK spelling of a pymavlink connection string (udpin:H:P -> udpin://H:P, ...)."""
+    if "://" in url:
+        return url
+    scheme, sep, rest = url.partition(":")
+    if sep and scheme in ("udpin", "udp"):
+        return f"udpin://{rest}"
+    if sep and scheme == "udpout":
+        return f"udpout://{rest}"
+    if sep and scheme == "tcp":
+        return f"tcpout://{rest}"
+    if sep and scheme == "tcpin":
+        return f"tcpin://{rest}"
+    if url.startswith("/dev/") or url.upper().startswith("COM"):
+        dev, _, baud = url.partition(",")
+        return f"serial://{dev}:{baud or 57600}"
+    raise MissionError(f"cannot use {url!r} with MAVSDK (udpin:, udpout:, tcp:, tcpin:, DEVICE)")
+
+
+def _nack_text(e: MissionRawError, what: str) -> str:
+    result = e.result
+    if result in _NACK_OF:
+        return f"vehicle rejected the {what}: {_NACK_OF[result]} (MAVSDK: {result.name})"
+    if result == MissionRawResult.TIMEOUT:
+        return f"timeout: {what} (MAVSDK gave up after its retries)"
+    return f"{what} failed: MAVSDK {result.name}"
+
+
+def _raw(w: WireItem) -> RawItem:
+    return RawItem(
+        seq=w.seq,
+        frame=w.frame,
+        command=w.command,
+        current=w.current,
+        autocontinue=w.autocontinue,
+        param1=w.param1,
+        param2=w.param2,
+        param3=w.param3,
+        param4=w.param4,
+        x=w.x,
+        y=w.y,
+        z=w.z,
+        mission_type=w.mission_type,
+    )
+
+
+def _wire(it: Any, mission_type: int) -> WireItem:
+    return WireItem(
+        seq=it.seq,
+        frame=it.frame,
+        command=it.command,
+        current=it.current,
+        autocontinue=it.autocontinue,
+        param1=it.param1,
+        param2=it.param2,
+        param3=it.param3,
+        param4=it.param4,
+        x=it.x,
+        y=it.y,
+        z=it.z,
+        mission_type=mission_type,
+    )
+
+
+class _Gcs:
+    """One Mavsdk ground station with every link added; finds vehicles by heartbeat sysid."""
+
+    def __init__(self, urls: Sequence[str]) -> None:
+        log_subscribe(_log)
+        # Manual configuration: sysid 255 / compid 190 like the pymavlink backend, and heartbeats
+        # from the start so that a vehicle listening on udpin learns where we are.
+        cfg = Configuration.create_manual(GCS_SYSID, GCS_COMPID, True)
+        self.mavsdk = Mavsdk(cfg)
+        cfg.destroy()
+        self._lock = threading.Lock()
+        self._systems: dict[int, Any] = {}
+        try:
+            for url in urls:
+                murl = mavsdk_url(url)
+                result = self.mavsdk.add_any_connection(murl)
+                if int(result) != 0:  # ConnectionResult.SUCCESS
+                    raise MissionError(f"cannot open link {url!r} ({murl}): {result!r}")
+        except BaseException:
+            self.mavsdk.destroy()
+            raise
+
+    def close(self) -> None:
+        self.mavsdk.destroy()
+
+    def system(self, sysid: int, deadline: float) -> Any | None:
+        """The autopilot system `sysid` once its heartbeat is heard; None at the deadline."""
+        while True:
+            with self._lock:
+                if sysid in self._systems:
+                    return self._systems[sysid]
+                for s in self.mavsdk.get_systems():
+                    sid = s.get_system_id()
+                    if s.has_autopilot() and sid not in self._systems:
+                        self._systems[sid] = s
+                    else:
+                        s.destroy()
+                if sysid in self._systems:
+                    return self._systems[sysid]
+            if time.monotonic() >= deadline:
+                return None
+            time.sleep(0.05)
+
+    def heard(self) -> list[int]:
+        with self._lock:
+            return sorted(self._systems)
+
+
+def _upload(raw: MissionRaw, wire: Sequence[WireItem], report: Any, offset: int) -> None:
+    if wire[0].mission_type == MISSION_TYPE_FENCE:
+        raw.upload_geofence([_raw(w) for w in wire])  # no progress for fences in MAVSDK
+        report("upload", offset + len(wire))
+        return
+    done = threading.Event()
+    outcome: list[MissionRawResult] = []
+
+    def on_progress(result: MissionRawResult, data: Any, _user: Any) -> None:
+        if result == MissionRawResult.NEXT:
+            report("upload", offset + round(data.progress * len(wire)))
+            return
+        outcome.append(result)
+        done.set()
+
+    raw.upload_mission_with_progress_async(MissionPlan([_raw(w) for w in wire]), on_progress)
+    if not done.wait(_GUARD_S):
+        raw.cancel_mission_upload()
+        raise UploadError(f"timeout: MAVSDK did not finish the mission upload in {_GUARD_S:g} s")
+    if outcome[0] != MissionRawResult.SUCCESS:
+        raise MissionRawError(outcome[0], "upload_mission_with_progress_async()")
+    report("upload", offset + len(wire))
+
+
+def _download(raw: MissionRaw, mission_type: int) -> list[WireItem]:
+    if mission_type == MISSION_TYPE_FENCE:
+        return [_wire(it, mission_type) for it in raw.download_geofence()]
+    return [_wire(it, mission_type) for it in raw.download_mission()]
+
+
+def _retrying(what: Callable[[], T], budget_s: float) -> T:
+    """Run a MAVSDK transfer, again after a timeout while `budget_s` lasts: MAVSDK gives up after
+    5 retries of one item (0.5 s each), which a lossy link reaches; a new transfer starts clean.
+    A vehicle that stays silent is given up when the budget is spent, like the pymavlink backend
+    does after Timing.give_up_s."""
+    end = time.monotonic() + budget_s
+    for _ in range(_TRANSFERS - 1):
+        try:
+            return what()
+        except MissionRawError as e:
+            if e.result not in _RETRY_ON or time.monotonic() >= end:
+                raise
+    return what()
+
+
+def _serve(
+    gcs: _Gcs,
+    sysid: int,
+    wire: list[WireItem],
+    fence_wire: list[WireItem],
+    *,
+    clear: bool,
+    set_current: bool,
+    deadline: float,
+    budget: float,
+    report: Any,
+) -> UploadResult:
+    n, nf = len(wire), len(fence_wire)
+    report("connect", 0, 0)
+    system = gcs.system(sysid, deadline)
+    if system is None:
+        heard = ", ".join(map(str, gcs.heard())) or "no vehicle"
+        error = f"no heartbeat from sysid {sysid} on any link (heard: {heard})"
+        return UploadResult(sysid, False, n, 0.0, error, nf)
+    report("connect", 1, 1)
+    t0 = time.monotonic()
+    raw = MissionRaw(system)
+    step = "mission"
+    try:
+        if clear:
+            step = "mission clear"
+            _retrying(raw.clear_mission, budget)
+        step = "mission"
+        report("upload", 0)
+        _retrying(lambda: _upload(raw, wire, report, 0), budget)
+        if fence_wire:
+            step = "fence"
+            _retrying(lambda: _upload(raw, fence_wire, report, n), budget)
+        report("verify", 0)
+        step = "mission readback"
+        got = _retrying(lambda: _download(raw, MISSION_TYPE_MISSION), budget)
+        if (err := compare(wire, got, "mission")) is not None:
+            raise UploadError(err)
+        report("verify", n)
+        if fence_wire:
+            step = "fence readback"
+            got = _retrying(lambda: _download(raw, MISSION_TYPE_FENCE), budget)
+            if (err := compare(fence_wire, got, "fence")) is not None:
+                raise UploadError(err)
+            report("verify", n + nf)
+        if set_current:
+            step = "set current item 0"
+            _retrying(lambda: raw.set_current_mission_item(0), budget)
+    except MissionRawError as e:
+        report("failed", 0)
+        return UploadResult(sysid, False, n, time.monotonic() - t0, _nack_text(e, step), nf)
+    except MissionError as e:
+        report("failed", 0)
+        return UploadResult(sysid, False, n, time.monotonic() - t0, str(e), nf)
+    finally:
+        raw.destroy()
+    report("done", n + nf)
+    return UploadResult(sysid, True, n, time.monotonic() - t0, None, nf)
+
+
+def upload_team_mavsdk(
+    wires: Mapping[int, list[WireItem]],
+    fences: Mapping[int, list[WireItem]],
+    urls: Sequence[str],
+    *,
+    clear: bool,
+    set_current: bool,
+    timeout_s: float,
+    reporters: Mapping[int, Any],
+    give_up_s: float,
+) -> list[UploadResult]:
+    """`missions.upload.upload_team` with via="mavsdk" (call that; this takes checked input)."""
+    gcs = _Gcs(urls)
+    try:
+        deadline = time.monotonic() + timeout_s
+        results: dict[int, UploadResult] = {}
+
+        def work(s: int) -> None:
+            try:
+                results[s] = _serve(
+                    gcs,
+                    s,
+                    wires[s],
+                    fences.get(s, []),
+                    clear=clear,
+                    set_current=set_current,
+                    deadline=deadline,
+                    budget=give_up_s,
+                    report=reporters[s],
+                )
+            except Exception as e:  # a bug must not pass for a vehicle's success
+                results[s] = UploadResult(s, False, len(wires[s]), 0.0, f"internal error: {e!r}")
+
+        threads = [
+            threading.Thread(target=work, args=(s,), name=f"vehicle {s}", daemon=True)
+            for s in wires
+        ]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+        return [results[s] for s in sorted(wires)]
+    finally:
+        gcs.close()
+
+
+def download_mavsdk(
+    url: str, sysid: int, mission_type: int, timeout_s: float, give_up_s: float
+) -> list[WireItem]:
+    """The wire items vehicle `sysid` holds, read with MAVSDK over `url`."""
+    gcs = _Gcs([url])
+    try:
+        system = gcs.system(sysid, time.monotonic() + timeout_s)
+        if system is None:
+            raise UploadError(f"no heartbeat from sysid {sysid} on {url} in {timeout_s:g} s")
+        raw = MissionRaw(system)
+        try:
+            return _retrying(lambda: _download(raw, mission_type), give_up_s)
+        except MissionRawError as e:
+            raise UploadError(_nack_text(e, f"{_KIND[mission_type]} readback")) from None
+        finally:
+            raw.destroy()
+    finally:
+        gcs.close()

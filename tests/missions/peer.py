@@ -1,0 +1,473 @@
+"""Vehicles and links for the upload tests, all on 127.0.0.1 and all closed by their owners.
+
+- `MavsdkPeer`: a real mission server, MAVSDK's MissionRawServer on a Mavsdk configured as an
+  autopilot component (in-process; MAVSDK runs its own C++ threads and sends 1 Hz heartbeats).
+- `FakeVehicle`: a minimal pymavlink vehicle on a plain UDP socket that sends heartbeats and
+  answers the mission protocol as told: silently, with a NACK, or with a tampered readback.
+- `UdpProxy`: sits between the ground station and a vehicle and loses (seeded), duplicates and
+  reorders datagrams, or stops forwarding altogether.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import heapq
+import itertools
+import os
+import random
+import select
+import socket
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+os.environ["MAVLINK20"] = "1"
+
+from mavsdk import ComponentType, Configuration, LogLevel, Mavsdk, log_subscribe  # noqa: E402
+from mavsdk.cmavsdk_loader import _cmavsdk_lib  # noqa: E402
+from mavsdk.plugins.mission_raw_server import MissionRawServer, MissionRawServerResult  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+
+from missions.upload import WireItem  # noqa: E402
+
+HOST = "127.0.0.1"
+MAVSDK_LOG: list[str] = []  # MAVSDK's warnings and errors, kept for failing tests to show
+
+
+def _quiet(level: LogLevel, message: str, file: str | None, line: int) -> bool:
+    if level >= LogLevel.WARN:
+        MAVSDK_LOG.append(f"{level.name}: {message}")
+        del MAVSDK_LOG[:-200]
+    return True  # swallow: MAVSDK's own printing would garble pytest's output
+
+
+log_subscribe(_quiet)
+
+
+# MAVSDK re-requests a missing item after 0.5 s; PX4 after 0.25 s (MAVLINK_MISSION_RETRY_TIMEOUT_
+# DEFAULT). The peer acts like PX4 by default, which keeps the loss tests short; with MAVSDK's own
+# 0.5 s (retry_s=None) they pass as well, only slower.
+PX4_RETRY_S = 0.25
+
+
+def _set_timeout(mavsdk: Mavsdk, seconds: float) -> None:
+    # Mavsdk::set_timeout_s, which the Python binding does not wrap (yet): call the C API.
+    lib = _cmavsdk_lib
+    lib.mavsdk_set_timeout_s.argtypes = [ctypes.c_void_p, ctypes.c_double]
+    lib.mavsdk_set_timeout_s.restype = None
+    lib.mavsdk_set_timeout_s(mavsdk._handle, seconds)
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that was free a moment ago (bind port 0, read it back)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((HOST, 0))
+        return s.getsockname()[1]
+
+
+def _wire(it: Any) -> WireItem:
+    return WireItem(
+        seq=it.seq,
+        frame=it.frame,
+        command=it.command,
+        current=it.current,
+        autocontinue=it.autocontinue,
+        param1=it.param1,
+        param2=it.param2,
+        param3=it.param3,
+        param4=it.param4,
+        x=it.x,
+        y=it.y,
+        z=it.z,
+        mission_type=it.mission_type,
+    )
+
+
+class MavsdkPeer:
+    """MAVSDK's MissionRawServer as vehicle `sysid`.
+
+    mode "udpin": it listens on `port` (the ground station uses udpout:127.0.0.1:port);
+    mode "udpout": it sends to 127.0.0.1:`remote_port`, where the ground station listens.
+    """
+
+    def __init__(
+        self,
+        sysid: int,
+        mode: str = "udpin",
+        remote_port: int | None = None,
+        retry_s: float | None = PX4_RETRY_S,
+    ) -> None:
+        self.sysid = sysid
+        cfg = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
+        cfg.system_id = sysid
+        self._mavsdk = Mavsdk(cfg)
+        cfg.destroy()
+        if retry_s is not None:
+            _set_timeout(self._mavsdk, retry_s)
+        if mode == "udpin":
+            self.port = free_udp_port()
+            url = f"udpin://{HOST}:{self.port}"
+            self.gcs_url = f"udpout:{HOST}:{self.port}"
+        elif mode == "udpout":
+            assert remote_port is not None
+            self.port = remote_port
+            url = f"udpout://{HOST}:{remote_port}"
+            self.gcs_url = f"udpin:{HOST}:{remote_port}"
+        else:
+            raise ValueError(mode)
+        self._missions: dict[int, list[list[WireItem]]] = {}  # by mission_type
+        self._got = threading.Condition()
+        try:
+            result = self._mavsdk.add_any_connection(url)
+            if int(result) != 0:
+                raise RuntimeError(f"MAVSDK cannot open {url}: {result!r}")
+            self._server = MissionRawServer(self._mavsdk.server_component())
+            self._server.subscribe_incoming_mission(self._incoming)
+        except BaseException:
+            self._mavsdk.destroy()
+            raise
+
+    def _incoming(self, result: MissionRawServerResult, plan: Any, _user: Any) -> None:
+        if result != MissionRawServerResult.SUCCESS:
+            return
+        items = [_wire(it) for it in plan.mission_items]
+        # MAVSDK reports fence uploads here too; an empty plan has no type to file it under.
+        mtype = items[0].mission_type if items else 0
+        with self._got:
+            self._missions.setdefault(mtype, []).append(items)
+            self._got.notify_all()
+
+    def received(self, mission_type: int = 0, timeout_s: float = 5.0) -> list[WireItem]:
+        """The last mission (or fence) the peer accepted; waits for one."""
+        deadline = time.monotonic() + timeout_s
+        with self._got:
+            while not self._missions.get(mission_type):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError(f"peer {self.sysid} received no plan of type {mission_type}")
+                self._got.wait(left)
+            return self._missions[mission_type][-1]
+
+    def uploads(self, mission_type: int = 0) -> int:
+        """How many missions (or fences) the peer has accepted."""
+        with self._got:
+            return len(self._missions.get(mission_type, []))
+
+    def close(self) -> None:
+        """Stop MAVSDK: its threads and sockets."""
+        self._mavsdk.destroy()
+
+
+class FakeVehicle:
+    """A minimal vehicle on a plain UDP socket bound to 127.0.0.1:`port` (ground station:
+    udpout:127.0.0.1:port). It stores uploaded missions and serves them back, unless told:
+
+    silent: heartbeats only; nack_count: answer MISSION_COUNT with MISSION_ACK `nack`;
+    nack_item=k: answer item k with `nack`; tamper(items) -> items: what the readback returns;
+    mav_type / autopilot: what its heartbeat claims to be; ignore_counts=k: ignore the first k
+    MISSION_COUNTs; legacy_requests: ask with MISSION_REQUEST; answer_set_current /
+    answer_command: confirm MISSION_SET_CURRENT / MAV_CMD_DO_SET_MISSION_CURRENT.
+    """
+
+    def __init__(
+        self,
+        sysid: int,
+        *,
+        silent: bool = False,
+        nack_count: bool = False,
+        nack_item: int | None = None,
+        nack: int = mavlink2.MAV_MISSION_NO_SPACE,
+        tamper: Callable[[list[Any]], list[Any]] | None = None,
+        answer_set_current: bool = True,
+        mav_type: int = mavlink2.MAV_TYPE_FIXED_WING,
+        autopilot: int = mavlink2.MAV_AUTOPILOT_PX4,
+        ignore_counts: int = 0,
+        legacy_requests: bool = False,
+        answer_command: bool = False,
+    ) -> None:
+        self.sysid = sysid
+        self.ignore_counts = ignore_counts
+        self.legacy_requests = legacy_requests
+        self.answer_command = answer_command
+        self.mav_type = mav_type
+        self.autopilot = autopilot
+        self.silent = silent
+        self.nack_count = nack_count
+        self.nack_item = nack_item
+        self.nack = nack
+        self.tamper = tamper
+        self.answer_set_current = answer_set_current
+        self.stored: dict[int, list[Any]] = {}  # mission_type -> MISSION_ITEM_INT messages
+        self.received: list[str] = []  # types of the mission messages received
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.bind((HOST, 0))
+        self.port = self._sock.getsockname()[1]
+        self.gcs_url = f"udpout:{HOST}:{self.port}"
+        self._mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
+        self._mav.robust_parsing = True
+        self._peer: tuple[str, int] | None = None
+        self._upload: dict[str, Any] | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"fake {sysid}", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        """Stop and close the socket."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self._sock.close()
+
+    def _send(self, msg: Any) -> None:
+        if self._peer is None:
+            return
+        buf = msg.pack(self._mav)
+        self._mav.seq = (self._mav.seq + 1) % 256
+        with contextlib.suppress(OSError):
+            self._sock.sendto(buf, self._peer)
+
+    def _heartbeat(self) -> None:
+        self._send(
+            mavlink2.MAVLink_heartbeat_message(
+                self.mav_type,
+                self.autopilot,
+                0,
+                0,
+                mavlink2.MAV_STATE_STANDBY,
+                3,
+            )
+        )
+
+    def _run(self) -> None:
+        next_hb = 0.0
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if now >= next_hb and self._peer is not None:
+                self._heartbeat()
+                next_hb = now + 1.0
+            ready, _, _ = select.select([self._sock], [], [], 0.02)
+            if not ready:
+                continue
+            try:
+                data, addr = self._sock.recvfrom(65535)
+            except OSError:
+                continue
+            first = self._peer is None
+            self._peer = addr
+            if first:
+                self._heartbeat()  # be found at once, not a second later
+                next_hb = time.monotonic() + 1.0
+            for msg in self._mav.parse_buffer(data) or []:
+                if msg.get_type() != "BAD_DATA" and getattr(msg, "target_system", 0) in (
+                    0,
+                    self.sysid,
+                ):
+                    self._handle(msg)
+
+    def _ack(self, result: int, mission_type: int) -> None:
+        self._send(mavlink2.MAVLink_mission_ack_message(255, 190, result, mission_type))
+
+    def _handle(self, msg: Any) -> None:
+        kind = msg.get_type()
+        if kind.startswith("MISSION") or kind == "COMMAND_LONG":
+            self.received.append(kind)
+        if self.silent:
+            return
+        if kind == "MISSION_COUNT":
+            if self.ignore_counts > 0:
+                self.ignore_counts -= 1
+                return
+            if self.nack_count:
+                self._ack(self.nack, msg.mission_type)
+                return
+            self._upload = {"count": msg.count, "type": msg.mission_type, "items": []}
+            self._request(0)
+        elif kind == "MISSION_ITEM_INT" and self._upload is not None:
+            up = self._upload
+            if msg.seq != len(up["items"]):
+                return
+            if self.nack_item is not None and msg.seq == self.nack_item:
+                self._upload = None
+                self._ack(self.nack, msg.mission_type)
+                return
+            up["items"].append(msg)
+            if len(up["items"]) < up["count"]:
+                self._request(len(up["items"]))
+            else:
+                self.stored[up["type"]] = up["items"]
+                self._upload = None
+                self._ack(mavlink2.MAV_MISSION_ACCEPTED, up["type"])
+        elif kind == "MISSION_CLEAR_ALL":
+            self.stored.pop(msg.mission_type, None)
+            self._ack(mavlink2.MAV_MISSION_ACCEPTED, msg.mission_type)
+        elif kind == "MISSION_REQUEST_LIST":
+            items = self._readback(msg.mission_type)
+            self._send(
+                mavlink2.MAVLink_mission_count_message(255, 190, len(items), msg.mission_type)
+            )
+        elif kind == "MISSION_REQUEST_INT":
+            items = self._readback(msg.mission_type)
+            if msg.seq < len(items):
+                m = items[msg.seq]
+                self._send(
+                    mavlink2.MAVLink_mission_item_int_message(
+                        255,
+                        190,
+                        m.seq,
+                        m.frame,
+                        m.command,
+                        m.current,
+                        m.autocontinue,
+                        m.param1,
+                        m.param2,
+                        m.param3,
+                        m.param4,
+                        m.x,
+                        m.y,
+                        m.z,
+                        m.mission_type,
+                    )
+                )
+        elif kind == "MISSION_SET_CURRENT" and self.answer_set_current:
+            self._send(mavlink2.MAVLink_mission_current_message(msg.seq))
+        elif (
+            kind == "COMMAND_LONG"
+            and msg.command == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT
+            and self.answer_command
+        ):
+            self._send(
+                mavlink2.MAVLink_command_ack_message(msg.command, mavlink2.MAV_RESULT_ACCEPTED)
+            )
+
+    def _request(self, seq: int) -> None:
+        assert self._upload is not None
+        ask = (
+            mavlink2.MAVLink_mission_request_message
+            if self.legacy_requests
+            else mavlink2.MAVLink_mission_request_int_message
+        )
+        self._send(ask(255, 190, seq, self._upload["type"]))
+
+    def _readback(self, mission_type: int) -> list[Any]:
+        items = list(self.stored.get(mission_type, []))
+        return self.tamper(items) if self.tamper else items
+
+
+class UdpProxy:
+    """A UDP relay: the ground station sends to `gcs_port` (udpout:127.0.0.1:gcs_port), the
+    vehicle to `vehicle_port` (MAVSDK udpout://127.0.0.1:vehicle_port). Each datagram is lost
+    with probability `loss`, sent twice with `dup`, held back behind later ones with `reorder`,
+    and delivered `delay_s` late (a link's latency); `cut()` stops all forwarding. The random
+    choices come from `seed`."""
+
+    def __init__(
+        self,
+        *,
+        seed: int = 0,
+        loss: float = 0.0,
+        dup: float = 0.0,
+        reorder: float = 0.0,
+        hold_s: float = 0.02,
+        delay_s: float = 0.0,
+    ) -> None:
+        self.loss, self.dup, self.reorder, self.hold_s = loss, dup, reorder, hold_s
+        self.delay_s = delay_s
+        self._late: list[tuple[float, int, socket.socket, tuple[str, int], bytes]] = []
+        self._count = itertools.count()  # keeps the heap stable for equal due times
+        self._rng = random.Random(seed)
+        self._gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._veh = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._gcs.bind((HOST, 0))
+        self._veh.bind((HOST, 0))
+        self.gcs_port = self._gcs.getsockname()[1]
+        self.vehicle_port = self._veh.getsockname()[1]
+        self.gcs_url = f"udpout:{HOST}:{self.gcs_port}"
+        self._gcs_addr: tuple[str, int] | None = None
+        self._veh_addr: tuple[str, int] | None = None
+        self._held: list[tuple[float, socket.socket, tuple[str, int], bytes]] = []
+        self._cut = threading.Event()
+        self._stop = threading.Event()
+        self.stats = {"in": 0, "lost": 0, "dup": 0, "held": 0, "cut": 0}
+        self._thread = threading.Thread(target=self._run, name="udp proxy", daemon=True)
+        self._thread.start()
+
+    def cut(self) -> None:
+        """Stop forwarding, both ways, from now on (the link dies)."""
+        self._cut.set()
+
+    def close(self) -> None:
+        """Stop and close both sockets."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self._gcs.close()
+        self._veh.close()
+
+    def _out(self, sock: socket.socket, addr: tuple[str, int], data: bytes) -> None:
+        if self.delay_s > 0:
+            due = time.monotonic() + self.delay_s
+            heapq.heappush(self._late, (due, next(self._count), sock, addr, data))
+            return
+        self._send(sock, addr, data)
+
+    def _send(self, sock: socket.socket, addr: tuple[str, int], data: bytes) -> None:
+        with contextlib.suppress(OSError):
+            sock.sendto(data, addr)
+
+    def _deliver_late(self) -> float:
+        """Send what is due; the time until the next one (or a default tick)."""
+        now = time.monotonic()
+        while self._late and self._late[0][0] <= now:
+            _, _, sock, addr, data = heapq.heappop(self._late)
+            if not self._cut.is_set():
+                self._send(sock, addr, data)
+        return max(0.0, min(0.005, self._late[0][0] - now)) if self._late else 0.005
+
+    def _forward(self, sock: socket.socket, addr: tuple[str, int] | None, data: bytes) -> None:
+        self.stats["in"] += 1
+        if self._cut.is_set():
+            self.stats["cut"] += 1
+            return
+        if addr is None:
+            return
+        rng = self._rng
+        if rng.random() < self.loss:
+            self.stats["lost"] += 1
+            return
+        copies = 2 if rng.random() < self.dup else 1
+        self.stats["dup"] += copies - 1
+        for _ in range(copies):
+            if rng.random() < self.reorder:
+                # Held back: released after the next datagram, or after hold_s at the latest.
+                self.stats["held"] += 1
+                self._held.append((time.monotonic() + self.hold_s, sock, addr, data))
+            else:
+                self._out(sock, addr, data)
+                self._release(force=True)
+
+    def _release(self, force: bool) -> None:
+        now = time.monotonic()
+        keep = []
+        for due, sock, addr, data in self._held:
+            if (force or due <= now) and not self._cut.is_set():
+                self._out(sock, addr, data)
+            elif not self._cut.is_set():
+                keep.append((due, sock, addr, data))
+        self._held = keep
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            wait = self._deliver_late()
+            ready, _, _ = select.select([self._gcs, self._veh], [], [], wait)
+            self._release(force=False)
+            for sock in ready:
+                try:
+                    data, addr = sock.recvfrom(65535)
+                except OSError:
+                    continue
+                if sock is self._gcs:
+                    self._gcs_addr = addr
+                    self._forward(self._veh, self._veh_addr, data)
+                else:
+                    self._veh_addr = addr
+                    self._forward(self._gcs, self._gcs_addr, data)

@@ -1,0 +1,499 @@
+"""Uploading missions over MAVLink, against real peers on 127.0.0.1.
+
+The vehicle side is MAVSDK's MissionRawServer (tests/missions/peer.py) unless a test needs a
+vehicle that misbehaves on purpose (silent, NACK, tampered readback): a small pymavlink fake.
+Both backends run the same tests. Faults come from a UDP proxy between us and the peer.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from peer import FakeVehicle, MavsdkPeer, UdpProxy
+from pymavlink.dialects.v20 import common as mavlink2
+
+from missions.errors import MissionError
+from missions.item import (
+    DO_LAND_START,
+    DO_SET_CAM_TRIGG_DIST,
+    FRAME_GLOBAL,
+    FRAME_GLOBAL_INT,
+    FRAME_GLOBAL_RELATIVE_ALT,
+    FRAME_GLOBAL_RELATIVE_ALT_INT,
+    FRAME_MISSION,
+    MISSION_TYPE_FENCE,
+    MISSION_TYPE_MISSION,
+    NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+    NAV_LAND,
+    NAV_LOITER_TO_ALT,
+    NAV_TAKEOFF,
+    NAV_WAYPOINT,
+    MissionItem,
+)
+from missions.upload import (
+    Link,
+    Timing,
+    UploadError,
+    UploadResult,
+    WireItem,
+    compare,
+    download,
+    fence_from_plan,
+    fence_items,
+    from_wire,
+    load_plans,
+    to_wire,
+    upload_team,
+)
+from missions.upload_mavsdk import mavsdk_url
+
+VIAS = ["pymavlink", "mavsdk"]
+HOME = (47.397742, 8.545594, 488.0)
+NOFLY = [[(47.3990, 8.5460), (47.3995, 8.5460), (47.3995, 8.5468), (47.3990, 8.5468)]]
+# Short protocol timeouts for tests that wait for a dead link to be declared dead.
+FAST = Timing(first_s=0.3, item_s=0.1, retries=5)
+
+
+def survey(n: int, shift: float = 0.0) -> list[MissionItem]:
+    """A fixed-wing survey of n items: takeoff, lanes with camera on/off, landing sequence."""
+    lat0, lon0 = HOME[0] + shift, HOME[1]
+    items = [MissionItem(NAV_TAKEOFF, (15.0, 0.0, 0.0, math.nan), lat0, lon0, 60.0)]
+    k = 0
+    while len(items) < n - 3:
+        lane, step = divmod(k, 4)
+        lat = lat0 + 0.0003 * lane + 1.234e-7 * k
+        lon = lon0 + (0.004 if step in (1, 2) else 0.0) + 0.000123456 * (lane % 3)
+        if step == 1:
+            items.append(MissionItem(DO_SET_CAM_TRIGG_DIST, (22.5, 0.0, 1.0, 0.0), frame=2))
+        elif step == 3:
+            items.append(MissionItem(DO_SET_CAM_TRIGG_DIST, (0.0, 0.0, 1.0, 0.0), frame=2))
+        else:
+            items.append(MissionItem(NAV_WAYPOINT, (0.0, 10.0, 0.0, math.nan), lat, lon, 80.1))
+        k += 1
+    items += [
+        MissionItem(DO_LAND_START, frame=FRAME_MISSION),
+        MissionItem(NAV_LOITER_TO_ALT, (1.0, 80.0, 0.0, 1.0), lat0 - 0.001, lon0, 30.0),
+        MissionItem(NAV_LAND, (0.0, 0.0, 0.0, math.nan), lat0, lon0, 0.0),
+    ]
+    return items[:n]
+
+
+def same_fields(got: list[WireItem], items: list[MissionItem], mtype: int = 0) -> None:
+    """What the peer holds equals what was planned, field by field (current aside)."""
+    sent = to_wire(items, mtype)
+    assert len(got) == len(sent)
+    for g, s in zip(got, sent, strict=True):
+        for field in WireItem._fields:
+            if field == "current":
+                continue
+            a, b = getattr(g, field), getattr(s, field)
+            assert a == b or (math.isnan(a) and math.isnan(b)), (s.seq, field, a, b)
+
+
+def assert_ok(results: list[UploadResult]) -> None:
+    bad = [r for r in results if not r.ok]
+    assert not bad, bad
+
+
+# ----------------------------------------------------------------------------- fixtures
+
+
+@pytest.fixture
+def closing() -> Iterator[Callable[[Any], Any]]:
+    """Register peers, proxies and links; all are closed at the end, whatever happens."""
+    things: list[Any] = []
+
+    def add(thing: Any) -> Any:
+        things.append(thing)
+        return thing
+
+    try:
+        yield add
+    finally:
+        for thing in reversed(things):
+            thing.close()
+
+
+def peer_and_url(closing: Callable[[Any], Any], sysid: int, mode: str) -> tuple[MavsdkPeer, Any]:
+    """A MAVSDK peer and what to connect to: a URL (peer listens), or an open Link (we do)."""
+    if mode == "udpin":
+        peer = closing(MavsdkPeer(sysid, "udpin"))
+        return peer, peer.gcs_url
+    link = closing(Link("udpin:127.0.0.1:0"))
+    peer = closing(MavsdkPeer(sysid, "udpout", remote_port=link.address[1]))
+    return peer, link
+
+
+def connect(closing: Callable[[Any], Any], sysid: int, via: str) -> tuple[MavsdkPeer, Any]:
+    """A peer for `via`: the MAVSDK backend dials a listening peer; pymavlink listens itself, so
+    that the peer's heartbeats come at once instead of a second after ours reached it."""
+    return peer_and_url(closing, sysid, "udpin" if via == "mavsdk" else "udpout")
+
+
+# ----------------------------------------------------------------------------- wire values
+
+
+def test_to_wire_converts_frames_positions_and_floats() -> None:
+    items = [
+        MissionItem(NAV_WAYPOINT, (0.0, 10.0, 0.1, math.nan), 47.12345678, -8.98765432, 80.1),
+        MissionItem(DO_SET_CAM_TRIGG_DIST, (22.5, 0.0, 1.0, 0.0), frame=FRAME_MISSION),
+        MissionItem(NAV_WAYPOINT, lat=-33.0, lon=151.0, alt=5.0, frame=FRAME_GLOBAL),
+        MissionItem(NAV_WAYPOINT, lat=1.0, lon=2.0, alt=3.0, frame=FRAME_GLOBAL_RELATIVE_ALT_INT),
+    ]
+    w = to_wire(items)
+    assert [x.frame for x in w] == [6, FRAME_MISSION, FRAME_GLOBAL_INT, 6]
+    assert (w[0].x, w[0].y) == (471234568, -89876543)
+    assert w[0].param3 == pytest.approx(0.1) and w[0].param3 != 0.1  # float32 on the wire
+    assert math.isnan(w[0].param4)
+    assert w[0].z == pytest.approx(80.1, abs=1e-5)
+    assert (w[1].x, w[1].y, w[1].z) == (0, 0, 0.0)
+    assert [x.seq for x in w] == [0, 1, 2, 3] and [x.current for x in w] == [1, 0, 0, 0]
+    back = [from_wire(x) for x in w]
+    assert back[0].frame == FRAME_GLOBAL_RELATIVE_ALT and back[2].frame == FRAME_GLOBAL
+    assert back[0].lat == pytest.approx(47.1234568, abs=1e-9)
+    assert compare(w, to_wire(back)) is None
+
+
+def test_to_wire_rejects_what_the_wire_cannot_carry() -> None:
+    with pytest.raises(MissionError, match="item 0 latitude"):
+        to_wire([MissionItem(NAV_WAYPOINT, lat=math.nan, lon=8.0, alt=50.0)])
+    with pytest.raises(MissionError, match="item 0 param1"):
+        to_wire([MissionItem(NAV_WAYPOINT, (1e39, 0, 0, 0), 47.0, 8.0, 50.0)])
+
+
+def test_compare_names_the_item_and_field() -> None:
+    sent = to_wire(survey(12))
+    assert compare(sent, list(sent)) is None
+    # The vehicle may answer in the plain frame of the _INT one it got: same meaning.
+    assert compare(sent, [w._replace(frame=3) if w.frame == 6 else w for w in sent]) is None
+    bad = list(sent)
+    bad[5] = bad[5]._replace(z=bad[5].z + 0.5, param2=3.0)
+    err = compare(sent, bad)
+    assert err is not None and "item 5" in err and "z sent" in err and "param2 sent" in err
+    assert "readback has 11 items, 12 were sent" in compare(sent, sent[:-1])
+    assert "x sent" in compare(sent, [sent[0]._replace(x=sent[0].x + 1), *sent[1:]])
+
+
+def test_fence_items_and_plan_fences() -> None:
+    ring = [*NOFLY[0], NOFLY[0][0]]  # closed: the repeated vertex is dropped
+    items = fence_items([ring])
+    assert len(items) == 4
+    assert {it.command for it in items} == {NAV_FENCE_POLYGON_VERTEX_EXCLUSION}
+    assert {it.params[0] for it in items} == {4.0}
+    assert to_wire(items, MISSION_TYPE_FENCE)[0].frame == FRAME_GLOBAL_INT
+    with pytest.raises(MissionError, match="no-fly zone 0 has 2 distinct vertices"):
+        fence_items([[(47.0, 8.0), (47.1, 8.0), (47.0, 8.0)]])
+    doc = {
+        "geoFence": {
+            "polygons": [
+                {"inclusion": True, "polygon": [[1, 2], [3, 4], [5, 6]]},
+                {"inclusion": False, "polygon": [list(p) for p in NOFLY[0]]},
+            ]
+        }
+    }
+    assert fence_from_plan(doc) == NOFLY
+    assert fence_from_plan({}) == []
+
+
+def test_load_plans_reads_vehicle_files(tmp_path: Path) -> None:
+    from missions.formats import write_plan
+
+    write_plan(tmp_path / "vehicle-1.plan", survey(10), home=HOME, cruise_speed=15.0)
+    write_plan(
+        tmp_path / "vehicle-2.plan",
+        survey(14, 0.01),
+        home=HOME,
+        cruise_speed=15.0,
+        nofly_polygons=NOFLY,
+    )
+    (tmp_path / "notes.txt").write_text("not a plan")
+    plans, fences = load_plans(tmp_path)
+    assert sorted(plans) == [1, 2] and len(plans[2]) == 14
+    assert compare(to_wire(survey(14, 0.01)), to_wire(plans[2])) is None
+    assert fences == {1: [], 2: NOFLY}
+    plans, _ = load_plans(tmp_path, {1: 11, 2: 12})
+    assert sorted(plans) == [11, 12]
+    with pytest.raises(MissionError, match="--sysid names vehicle 3"):
+        load_plans(tmp_path, {3: 5})
+    with pytest.raises(MissionError, match="two plans go to sysid 2"):
+        load_plans(tmp_path, {1: 2})
+    with pytest.raises(MissionError, match="not a directory"):
+        load_plans(tmp_path / "vehicle-1.plan")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(MissionError, match="no vehicle-<k>.plan"):
+        load_plans(tmp_path / "empty")
+
+
+def test_mavsdk_urls() -> None:
+    assert mavsdk_url("udpin:0.0.0.0:14540") == "udpin://0.0.0.0:14540"
+    assert mavsdk_url("udpout:127.0.0.1:14580") == "udpout://127.0.0.1:14580"
+    assert mavsdk_url("tcp:127.0.0.1:5760") == "tcpout://127.0.0.1:5760"
+    assert mavsdk_url("/dev/ttyUSB0,57600") == "serial:///dev/ttyUSB0:57600"
+    assert mavsdk_url("/dev/ttyACM0") == "serial:///dev/ttyACM0:57600"
+    with pytest.raises(MissionError):
+        mavsdk_url("bogus:thing")
+
+
+def test_bad_input_fails_before_any_link() -> None:
+    with pytest.raises(MissionError, match="no connection"):
+        upload_team({1: survey(5)}, [])
+    with pytest.raises(MissionError, match="has no items"):
+        upload_team({1: []}, ["udpout:127.0.0.1:9"])
+    with pytest.raises(MissionError, match="sysid 0"):
+        upload_team({0: survey(5)}, ["udpout:127.0.0.1:9"])
+    with pytest.raises(MissionError, match="unknown upload backend"):
+        upload_team({1: survey(5)}, ["udpout:127.0.0.1:9"], via="qgc")  # type: ignore[arg-type]
+
+
+# ----------------------------------------------------------------------------- real peer
+
+
+@pytest.mark.parametrize("mode", ["udpin", "udpout"])
+@pytest.mark.parametrize("via", VIAS)
+def test_upload_plan_to_peer_and_verify(
+    closing: Callable[[Any], Any], tmp_path: Path, via: str, mode: str
+) -> None:
+    from missions.formats import read_plan_items, write_plan
+
+    path = tmp_path / "vehicle-1.plan"
+    write_plan(path, survey(60), home=HOME, cruise_speed=15.0)
+    items, _ = read_plan_items(path)
+    if via == "mavsdk" and mode == "udpout":
+        pytest.skip("the MAVSDK backend takes URLs: a listening link is tested with udpin")
+    peer, url = peer_and_url(closing, 1, mode)
+    seen: list[tuple[str, int, int]] = []
+    results = upload_team(
+        {1: items}, [url], via=via, progress=lambda s, st, d, t: seen.append((st, d, t))
+    )
+    assert_ok(results)
+    assert results[0].items == 60 and results[0].sysid == 1
+    same_fields(peer.received(), items)
+    # Everything in the .plan, compared with what the peer got, field by field.
+    doc = json.loads(path.read_text())
+    for g, obj in zip(peer.received(), doc["mission"]["items"], strict=True):
+        p = [math.nan if v is None else v for v in obj["params"]]
+        assert g.command == obj["command"] and g.autocontinue == int(obj["autoContinue"])
+        for k, name in enumerate(("param1", "param2", "param3", "param4")):
+            assert getattr(g, name) == pytest.approx(p[k], nan_ok=True, rel=1e-7)
+        if obj["frame"] == FRAME_GLOBAL_RELATIVE_ALT:
+            assert (g.x, g.y) == (round(p[4] * 1e7), round(p[5] * 1e7))
+            assert g.frame == FRAME_GLOBAL_RELATIVE_ALT_INT
+        assert g.z == pytest.approx(p[6], abs=1e-5)
+    stages = [s for s, _, _ in seen]
+    assert stages[0] == "connect" and stages[-1] == "done"
+    assert ("upload", 60, 60) in seen and ("verify", 60, 60) in seen
+
+
+@pytest.mark.parametrize("via", VIAS)
+def test_download_from_peer(closing: Callable[[Any], Any], via: str) -> None:
+    peer, url = connect(closing, 2, via)
+    items = survey(40)
+    assert_ok(upload_team({2: items}, [url], via=via))
+    got = download(url, 2, via=via)
+    assert compare(to_wire(items), to_wire(got)) is None
+    assert got[1].frame == items[1].frame and got[0].lat == pytest.approx(items[0].lat, abs=1e-7)
+    with pytest.raises(UploadError, match="no heartbeat from sysid 9"):
+        download(url, 9, via=via, timeout_s=1.0)
+
+
+@pytest.mark.parametrize("via", VIAS)
+def test_clear_fence_and_set_current(closing: Callable[[Any], Any], via: str) -> None:
+    peer, url = connect(closing, 3, via)
+    items = survey(25)
+    results = upload_team({3: items}, [url], via=via, fence=NOFLY, clear=True, set_current=True)
+    assert_ok(results)
+    assert results[0].fence_items == 4
+    same_fields(peer.received(), items)
+    same_fields(peer.received(MISSION_TYPE_FENCE), fence_items(NOFLY), MISSION_TYPE_FENCE)
+    fence = download(url, 3, mission_type=MISSION_TYPE_FENCE, via=via)
+    assert compare(to_wire(fence_items(NOFLY), 1), to_wire(fence, 1), "fence") is None
+
+
+@pytest.mark.parametrize("via", VIAS)
+def test_team_one_link_per_vehicle_by_sysid_not_port_order(
+    closing: Callable[[Any], Any], via: str
+) -> None:
+    conns = {s: connect(closing, s, via) for s in (1, 2, 3)}
+    peers = {s: peer for s, (peer, _) in conns.items()}
+    plans = {s: survey(30 + 5 * s, 0.01 * s) for s in peers}
+    urls = [conns[3][1], conns[1][1], conns[2][1]]
+    results = upload_team(plans, urls, via=via)
+    assert_ok(results)
+    assert [r.sysid for r in results] == [1, 2, 3]
+    for s, peer in peers.items():
+        same_fields(peer.received(), plans[s])
+
+
+def test_team_on_one_shared_link(closing: Callable[[Any], Any]) -> None:
+    link = closing(Link("udpin:127.0.0.1:0"))
+    port = link.address[1]
+    peers = {s: closing(MavsdkPeer(s, "udpout", remote_port=port)) for s in (4, 5, 6)}
+    plans = {s: survey(50, 0.01 * s) for s in peers}
+    assert_ok(upload_team(plans, [link]))
+    for s, peer in peers.items():
+        same_fields(peer.received(), plans[s])
+
+
+@pytest.mark.parametrize("via", VIAS)
+def test_missing_vehicle_fails_alone(closing: Callable[[Any], Any], via: str) -> None:
+    _, url = connect(closing, 1, via)
+    results = upload_team({1: survey(10), 7: survey(10)}, [url], via=via, timeout_s=1.5)
+    assert results[0].ok
+    assert not results[1].ok and "no heartbeat from sysid 7" in results[1].error
+    assert "heard: 1" in results[1].error
+
+
+def test_ground_stations_and_cameras_are_not_vehicles(closing: Callable[[Any], Any]) -> None:
+    gcs = closing(FakeVehicle(8, mav_type=mavlink2.MAV_TYPE_GCS))
+    cam = closing(FakeVehicle(9, autopilot=mavlink2.MAV_AUTOPILOT_INVALID))
+    real = closing(FakeVehicle(10))
+    results = upload_team(
+        {8: survey(5), 9: survey(5), 10: survey(5)},
+        [gcs.gcs_url, cam.gcs_url, real.gcs_url],
+        timeout_s=2.0,
+    )
+    assert [r.ok for r in results] == [False, False, True]
+    assert "no heartbeat from sysid 8" in results[0].error
+
+
+@pytest.mark.parametrize("via", VIAS)
+def test_readback_that_differs_is_a_failure(closing: Callable[[Any], Any], via: str) -> None:
+    def tamper(items: list[Any]) -> list[Any]:
+        items = list(items)
+        m = items[3]
+        items[3] = mavlink2.MAVLink_mission_item_int_message(
+            255, 190, m.seq, m.frame, m.command, m.current, m.autocontinue,
+            m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z + 1.0, m.mission_type,
+        )  # fmt: skip
+        return items
+
+    fake = closing(FakeVehicle(1, tamper=tamper))
+    results = upload_team({1: survey(8)}, [fake.gcs_url], via=via)
+    assert not results[0].ok
+    assert "readback differs at item 3" in results[0].error and "z sent" in results[0].error
+    assert len(fake.stored[MISSION_TYPE_MISSION]) == 8  # it did accept the upload
+
+
+def test_count_resent_and_legacy_requests_answered_with_int_items(
+    closing: Callable[[Any], Any],
+) -> None:
+    fake = closing(FakeVehicle(1, ignore_counts=1, legacy_requests=True))
+    items = survey(9)
+    results = upload_team({1: items}, [fake.gcs_url])
+    assert_ok(results)
+    assert fake.received.count("MISSION_COUNT") == 2
+    assert "MISSION_REQUEST" not in fake.received  # we never ask with the legacy message
+    stored = fake.stored[MISSION_TYPE_MISSION]
+    assert {m.get_type() for m in stored} == {"MISSION_ITEM_INT"}
+    assert stored[0].frame == FRAME_GLOBAL_RELATIVE_ALT_INT
+    assert (stored[0].x, stored[0].y) == (round(items[0].lat * 1e7), round(items[0].lon * 1e7))
+
+
+def test_set_current_by_command_or_not_at_all(closing: Callable[[Any], Any]) -> None:
+    by_command = closing(FakeVehicle(1, answer_set_current=False, answer_command=True))
+    assert_ok(upload_team({1: survey(6)}, [by_command.gcs_url], set_current=True))
+    assert "COMMAND_LONG" in by_command.received and "MISSION_SET_CURRENT" in by_command.received
+    deaf = closing(FakeVehicle(2, answer_set_current=False))
+    results = upload_team({2: survey(6)}, [deaf.gcs_url], set_current=True, timing=FAST)
+    assert not results[0].ok and "setting the current item to 0" in results[0].error
+    assert len(deaf.stored[MISSION_TYPE_MISSION]) == 6  # uploaded, yet not a success
+
+
+def test_two_thousand_items(closing: Callable[[Any], Any]) -> None:
+    peer, url = connect(closing, 1, "pymavlink")
+    items = survey(2000)
+    results = upload_team({1: items}, [url])
+    assert_ok(results)
+    same_fields(peer.received(), items)
+    assert results[0].seconds < 30  # generous: about 0.3 s on loopback
+
+
+def test_five_vehicles_in_parallel(closing: Callable[[Any], Any]) -> None:
+    conns = {s: connect(closing, s, "pymavlink") for s in range(1, 6)}
+    peers = {s: peer for s, (peer, _) in conns.items()}
+    plans = {s: survey(500, 0.01 * s) for s in peers}
+    results = upload_team(plans, [url for _, url in conns.values()])
+    assert_ok(results)
+    for s, peer in peers.items():
+        same_fields(peer.received(), plans[s])
+
+
+# ----------------------------------------------------------------------------- faults
+
+
+@pytest.mark.parametrize("via", VIAS)
+def test_fault_packet_loss(closing: Callable[[Any], Any], via: str) -> None:
+    proxy = closing(UdpProxy(seed=20, loss=0.2))
+    peer = closing(MavsdkPeer(1, "udpout", remote_port=proxy.vehicle_port))
+    items = survey(8)
+    results = upload_team({1: items}, [proxy.gcs_url], via=via)
+    assert_ok(results)
+    assert proxy.stats["lost"] > 0
+    same_fields(peer.received(), items)
+
+
+@pytest.mark.parametrize("via", VIAS)
+def test_fault_duplicates_and_reordering(closing: Callable[[Any], Any], via: str) -> None:
+    proxy = closing(UdpProxy(seed=7, dup=0.2, reorder=0.2))
+    peer = closing(MavsdkPeer(1, "udpout", remote_port=proxy.vehicle_port))
+    items = survey(60)
+    results = upload_team({1: items}, [proxy.gcs_url], via=via, fence=NOFLY)
+    assert_ok(results)
+    assert proxy.stats["dup"] > 0 and proxy.stats["held"] > 0
+    same_fields(peer.received(), items)
+
+
+@pytest.mark.parametrize("via", VIAS)
+def test_fault_silent_vehicle_times_out(closing: Callable[[Any], Any], via: str) -> None:
+    fake = closing(FakeVehicle(1, silent=True))
+    # pymavlink with MAVLink's timeouts (gives up after 9 s); MAVSDK has its own, and FAST only
+    # shortens our retries of its transfers (with the defaults it gives up after about 10 s).
+    timing = None if via == "pymavlink" else FAST
+    t0 = time.monotonic()
+    results = upload_team({1: survey(10)}, [fake.gcs_url], via=via, timing=timing)
+    elapsed = time.monotonic() - t0
+    assert not results[0].ok and "timeout" in results[0].error
+    assert elapsed < 15
+    assert "MISSION_COUNT" in fake.received
+
+
+@pytest.mark.parametrize("via", VIAS)
+def test_fault_nack_is_named(closing: Callable[[Any], Any], via: str) -> None:
+    fake = closing(FakeVehicle(1, nack_count=True, nack=mavlink2.MAV_MISSION_NO_SPACE))
+    results = upload_team({1: survey(600)}, [fake.gcs_url], via=via)
+    assert not results[0].ok
+    assert "MAV_MISSION_NO_SPACE" in results[0].error
+    if via == "pymavlink":
+        assert "at MISSION_COUNT (600 items)" in results[0].error
+
+
+def test_fault_nack_names_the_item(closing: Callable[[Any], Any]) -> None:
+    fake = closing(FakeVehicle(1, nack_item=4, nack=mavlink2.MAV_MISSION_INVALID_PARAM5_X))
+    results = upload_team({1: survey(10)}, [fake.gcs_url])
+    assert not results[0].ok
+    assert "MAV_MISSION_INVALID_PARAM5_X" in results[0].error
+    assert "at item 4 (DO_SET_CAM_TRIGG_DIST)" in results[0].error
+
+
+@pytest.mark.parametrize("via", VIAS)
+def test_fault_link_dies_mid_upload(closing: Callable[[Any], Any], via: str) -> None:
+    proxy = closing(UdpProxy(seed=3))
+    peer = closing(MavsdkPeer(1, "udpout", remote_port=proxy.vehicle_port))
+    items = survey(400)
+
+    def progress(sysid: int, stage: str, done: int, total: int) -> None:
+        if stage == "upload" and done >= total // 2:
+            proxy.cut()
+
+    t0 = time.monotonic()
+    results = upload_team({1: items}, [proxy.gcs_url], via=via, progress=progress, timing=FAST)
+    assert not results[0].ok and "timeout" in results[0].error
+    assert time.monotonic() - t0 < 30
+    assert proxy.stats["cut"] > 0
+    assert peer.uploads() == 0  # the peer never got the whole mission
