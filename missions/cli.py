@@ -262,7 +262,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
         x, y = job.frame.to_local([lon], [lat])
         launches.append((float(x[0]), float(y[0]), None if hd is None else math.radians(90.0 - hd)))
     plan = plan_job(
-        job, options, settings, launches, vehicles=args.vehicles, endurance_s=endurance_s
+        job,
+        options,
+        settings,
+        launches,
+        vehicles=args.vehicles,
+        endurance_s=endurance_s,
+        reopt=not args.no_reopt,
     )
     info = write_outputs(plan, args.output, used, preview=not args.no_preview)
     if args.json:
@@ -566,7 +572,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--wind", type=_non_negative, metavar="M/S", help="wind margin for the turn radius (0)"
     )
     g = p.add_argument_group("mission")
-    g.add_argument("--vehicles", type=_count, default=1, metavar="N", help="vehicles in the team")
+    g.add_argument(
+        "--vehicles",
+        type=_count,
+        default=1,
+        metavar="N",
+        help="vehicles in the team: the field is split to minimise the longest mission "
+        "(vehicles without a --launch of their own launch from the first one)",
+    )
+    g.add_argument(
+        "--no-reopt",
+        action="store_true",
+        help="keep the initial area-balanced team split (no re-optimisation)",
+    )
     g.add_argument(
         "--launch",
         action="append",

@@ -25,6 +25,7 @@ from missions.vehicle import MissionSettings
 from planner.path import Pose
 from planner.plan import Coverage, PlanOptions, plan_coverage
 from planner.route import Route
+from planner.team import plan_team
 
 
 @dataclass(frozen=True)
@@ -55,15 +56,8 @@ class JobPlan:
     vehicles: tuple[VehiclePlan, ...]
     check: dict
     runtime_s: float
-
-    @property
-    def cell_vehicles(self) -> list[int]:
-        """The vehicle that flies each cell."""
-        owner = {}
-        for v in self.vehicles:
-            for t in v.route.transects:
-                owner.setdefault(t.cell, v.id)
-        return [owner.get(k, self.vehicles[0].id) for k in range(len(self.cover.cells))]
+    cell_vehicles: tuple[int, ...]  # the vehicle that flies each cell
+    team: dict  # chi per vehicle, the split's figures and the initial split's (teams only)
 
 
 def resolve_launches(
@@ -105,30 +99,58 @@ def plan_job(
     launches: Sequence[tuple[float, float, float | None]] = (),
     vehicles: int = 1,
     endurance_s: float | None = None,
+    reopt: bool = True,
 ) -> JobPlan:
     """Plan the job: routes, missions and the project's own checks of them.
+
+    A team (vehicles > 1) splits the field with planner.team (reopt=False keeps the initial,
+    area-balanced split).
 
     With an endurance, a vehicle whose sorties need longer flights is refused with the
     shortfall (MissionError).
     """
     t0 = time.perf_counter()
-    if vehicles != 1:
-        raise MissionError(
-            f"--vehicles {vehicles}: team planning is not available yet; plan with --vehicles 1"
-        )
-    ((launch, source),) = resolve_launches(job, launches, 1)
-    start = takeoff_pose(launch, settings)
+    resolved = resolve_launches(job, launches, vehicles)
     centroid = unary_union(list(job.fields)).centroid
-    end = (
+    starts = [takeoff_pose(launch, settings) for launch, _ in resolved]
+    ends = [
         landing_pattern(launch, settings, came_from=(centroid.x, centroid.y)).entry
         if settings.end == "land"
         else None
-    )
-    cover, route = plan_coverage(job.fields, start, options, nofly=job.nofly, end=end)
-    sorties = build_sorties(route, job.frame, settings, launch, nofly=list(job.nofly) or None)
-    vp = VehiclePlan(1, launch, source, route, tuple(sorties))
+        for launch, _ in resolved
+    ]
+    team: dict = {}
+    if vehicles == 1:
+        cover, route = plan_coverage(job.fields, starts[0], options, nofly=job.nofly, end=ends[0])
+        routes = [route]
+        cell_vehicles = [1] * len(cover.cells)
+    else:
+        if len(job.fields) != 1:
+            raise MissionError(
+                f"--vehicles {vehicles}: a team splits one field; this job has "
+                f"{len(job.fields)} (plan them one by one)"
+            )
+        split = plan_team(job.fields[0], starts, options, nofly=job.nofly, ends=ends, reopt=reopt)
+        routes = list(split.routes)
+        msa = sum(r.metrics.get("sum_min_altitude_m", 0.0) for r in routes)
+        cover = Coverage(split.cells, (), msa)
+        cell_vehicles = list(range(1, vehicles + 1))
+        team = {
+            "chi": list(split.chi),
+            "figures": {
+                "max_chi": split.max_chi,
+                "range_chi": split.range_chi,
+                "makespan_m": split.makespan_m,
+                "balance": split.balance,
+            },
+            "initial": dict(split.initial),
+        }
+    plans = []
+    for k, ((launch, source), route) in enumerate(zip(resolved, routes, strict=True)):
+        sorties = build_sorties(route, job.frame, settings, launch, nofly=list(job.nofly) or None)
+        plans.append(VehiclePlan(k + 1, launch, source, route, tuple(sorties)))
     check = check_missions(
-        sorties,
+        [s for v in plans for s in v.sorties],
         job.frame,
         job.fields,
         options.spacing,
@@ -136,7 +158,17 @@ def plan_job(
         nofly=job.nofly,
         switch=settings.switch_distance_m,
     )
-    plan = JobPlan(job, options, settings, cover, (vp,), check, time.perf_counter() - t0)
+    plan = JobPlan(
+        job,
+        options,
+        settings,
+        cover,
+        tuple(plans),
+        check,
+        time.perf_counter() - t0,
+        tuple(cell_vehicles),
+        team,
+    )
     if endurance_s is not None:
         _check_endurance(plan, endurance_s)
     return plan
@@ -182,6 +214,18 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
                 "items": sum(m["items"] for m in checked),
             }
         )
+        if plan.team:
+            vehicles[-1]["chi"] = round(plan.team["chi"][v.id - 1], 1)
+    team = {}
+    if plan.team:
+        lengths = [v["path_length_m"] for v in vehicles]
+        team = {
+            "max_chi": round(plan.team["figures"]["max_chi"], 1),
+            "range_chi": round(plan.team["figures"]["range_chi"], 1),
+            "makespan_m": round(max(lengths), 1),
+            "balance": round(max(lengths) / (sum(lengths) / len(lengths)), 4),
+            "initial": {k: round(float(x), 4) for k, x in plan.team["initial"].items()},
+        }
     return {
         "field": ", ".join(plan.job.field_names),
         "strategy": opts.strategy,
@@ -195,6 +239,7 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
         "hole_imaging_m": round(plan.check["hole_imaging_m"], 2),
         "nofly_m": round(plan.check["nofly_m"], 2),
         "runtime_s": round(plan.runtime_s, 3),
+        **team,
         "settings": used or {},
         "vehicles": vehicles,
     }
@@ -254,7 +299,7 @@ def write_outputs(
                 | {"vehicle": v.id}
                 for v in plan.vehicles
             ],
-            cell_vehicles=plan.cell_vehicles,
+            cell_vehicles=list(plan.cell_vehicles),
         )
         (stage / "plan.geojson").write_text(json.dumps(plan_geojson(frame, **kw)))
         (stage / "plan.kml").write_text(plan_kml(frame, **kw))

@@ -81,7 +81,6 @@ BAD_PLAN = {
     "zero vehicles": (["--vehicles", "0"], "argument --vehicles: must be an integer >= 1"),
     "unknown option": (["--colour", "red"], "unrecognized arguments: --colour red"),
     "bad strategy": (["--strategy", "spiral"], "argument --strategy: invalid choice"),
-    "team": (["--vehicles", "3"], "team planning is not available yet"),
     "low altitude": (["--altitude", "5"], "takeoff_altitude_m"),
     "overlap": (["--camera", "sony-rx1r-ii", "--side-overlap", "100"], "side overlap"),
 }

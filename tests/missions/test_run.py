@@ -10,7 +10,6 @@ from pymavlink import mavwp
 
 from geo.read import load
 from missions.check import check_missions, violations
-from missions.errors import MissionError
 from missions.formats import read_plan_items
 from missions.item import DO_LAND_START, NAV_LAND, NAV_TAKEOFF
 from missions.run import plan_job, write_outputs
@@ -95,7 +94,20 @@ def test_same_input_same_files(tmp_path):
         assert (a / f).read_bytes() == (b / f).read_bytes(), f
 
 
-def test_team_is_refused_clearly_until_it_lands(tmp_path):
-    job = load([DATA / "thesis-spiral.geojson"])
-    with pytest.raises(MissionError, match="team planning"):
-        plan_job(job, PlanOptions(40, 30), MissionSettings(trigger_distance_m=20), vehicles=2)
+def test_team_missions_split_the_field_and_pass_the_rules(tmp_path, mission_raw):
+    job = load([DATA / "farm-150ha-u-two-holes.geojson"])
+    settings = MissionSettings(trigger_distance_m=30.0)
+    options = PlanOptions(50.0, 45.0, min_lane_length=settings.switch_distance_m)
+    plan = plan_job(job, options, settings, vehicles=3)
+    info = write_outputs(plan, tmp_path / "team", preview=False)
+    assert [v["id"] for v in info["vehicles"]] == [1, 2, 3]
+    assert violations(plan.check) == []
+    assert plan.check["coverage_fraction"] >= 0.995
+    for key in ("max_chi", "range_chi", "makespan_m", "balance", "initial"):
+        assert key in info
+    assert all("chi" in v for v in info["vehicles"])
+    # the three launch points of the file, one per vehicle
+    assert len({v.launch[:2] for v in plan.vehicles}) == 3
+    for k in (1, 2, 3):
+        p = tmp_path / "team" / f"vehicle-{k}.plan"
+        assert len(mission_raw.import_qgroundcontrol_mission(str(p)).mission_items) > 0
