@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,6 +81,23 @@ class _Cut:
 
 def decompose(poly: Polygon, *, time_budget_s: float | None = None) -> Decomposition:
     """Minimum-altitude decomposition of `poly` (Algorithm 2); stops re-optimising at the budget."""
+    return decompositions(poly, time_budget_s=time_budget_s)[0]
+
+
+def decompositions(
+    poly: Polygon,
+    *,
+    directions: Sequence[float] = (),
+    time_budget_s: float | None = None,
+) -> tuple[Decomposition, ...]:
+    """The minimum-altitude decomposition of `poly` first, then the other partitions found.
+
+    The others, in a fixed order and without repeats, are each start's re-optimised result
+    (the best start's before phase 2 too) and the starts themselves (trapezoids and
+    Hertel-Mehlhorn), then for every angle in `directions` a trapezoidal start along it,
+    re-optimised from the cut ends (phase 1). They cost more altitude but may fly fewer
+    lanes: the layout chooses.
+    """
     start = time.perf_counter()
     poly = _prepare(poly)
     n_vertices = len(poly.exterior.coords) + sum(len(r.coords) for r in poly.interiors)
@@ -98,6 +116,10 @@ def decompose(poly: Polygon, *, time_budget_s: float | None = None) -> Decomposi
         )
         runs.append((mesh.msa(), len(mesh.rings), i, mesh, initial))
     runs.sort(key=lambda run: run[:3])
+    others: list[tuple[Polygon, ...]] = []
+    if len(runs) > 1 or directions:
+        # The best start's phase-1 result, before phase 2 changes it.
+        others.append(tuple(runs[0][3].polygons()))
     runs[0][3].reoptimise(_share(start, time_budget_s, 1), max_steps, every_reflex=True)
     best: tuple[float, int, tuple[Polygon, ...], list[tuple[float, float]], float, int] | None
     best = None
@@ -118,12 +140,52 @@ def decompose(poly: Polygon, *, time_budget_s: float | None = None) -> Decomposi
     if best is None:
         raise PlanningError("decomposition failed: no exact partition of the polygon was found")
     msa, _, cells, found, initial_msa, initial_cells = best
-    return Decomposition(
-        cells=cells,
-        thetas=tuple(theta for _, theta in found),
-        msa=msa,
-        initial_msa=initial_msa,
-        initial_cells=initial_cells,
+    out = [
+        Decomposition(
+            cells=cells,
+            thetas=tuple(theta for _, theta in found),
+            msa=msa,
+            initial_msa=initial_msa,
+            initial_cells=initial_cells,
+        )
+    ]
+    others += [tuple(run[3].polygons()) for run in runs] + [run[4][2] for run in runs]
+    for direction in directions:
+        gap = (float(direction) - theta) % math.pi
+        if min(gap, math.pi - gap) <= _PARALLEL:
+            continue  # the first start already runs along it
+        mesh = _Mesh.from_trapezoids(poly, float(direction))
+        if mesh is None:
+            continue
+        mesh.reoptimise(_share(start, time_budget_s, 1), max_steps, every_reflex=False)
+        others.append(tuple(mesh.polygons()))
+    seen = {_partition_key(cells)}
+    for cand in others:
+        key = _partition_key(cand)
+        if key in seen or not _partitions(poly, cand):
+            continue
+        seen.add(key)
+        found = [edges_min_altitude(_polygon_edges(c)) for c in cand]
+        total = float(sum(alpha for alpha, _ in found))
+        out.append(
+            Decomposition(
+                cells=cand,
+                thetas=tuple(theta for _, theta in found),
+                msa=total,
+                initial_msa=initial_msa,
+                initial_cells=initial_cells,
+            )
+        )
+    return tuple(out)
+
+
+def _partition_key(cells: tuple[Polygon, ...]) -> tuple:
+    """The same partition gives the same key (cells as rounded vertex sets, in any order)."""
+    return tuple(
+        sorted(
+            tuple(sorted(map(tuple, np.round(shapely.get_coordinates(c), 6).tolist())))
+            for c in cells
+        )
     )
 
 

@@ -1,27 +1,77 @@
-"""Lane layouts of one field: the min-turn layout and the single-direction baseline."""
+"""Lane layouts of one field: the min-turn layout and the single-direction baseline.
+
+The thesis minimises the sum of the cells' minimum altitudes, a proxy for turns; the min-turn
+layout minimises the lanes actually flown. Its candidates are the minimum-altitude
+decomposition and the other partitions `decompositions` finds on the way (the other start,
+the starts themselves, trapezoidal starts along the field's main edge directions). On each
+partition a coordinate descent gives every cell a direction: its own minimum-altitude one or a
+neighbour's for a single cell, a neighbour's, a main edge direction or the baseline's for a
+whole group. Adjacent cells with one direction are swept as one cell, so their lanes run on
+across the cut between them. Layouts are ranked by their main lanes (a cheap count, before
+patches); the best few are swept in full, and the baseline is flown where it still flies fewer
+lanes, so the layout never flies more than the baseline.
+"""
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
-from planner.altitude import altitude
-from planner.decompose import decompose
-from planner.sweep import Lane, single_direction_sweep, sweep
+from planner.altitude import altitude, ring_edges
+from planner.decompose import decompositions
+from planner.sweep import (
+    DIRECTION_TOL,
+    Lane,
+    LaneCounter,
+    baseline_directions,
+    best_direction,
+    single_direction_sweep,
+    sweep,
+)
+
+# The field's edge directions, weighted by edge length, offered to every group of cells
+# (and, as trapezoidal starts, to the decomposition).
+MAIN_DIRECTIONS = 3
+# Edge normals closer than this (radians) are one direction when weighting them.
+_SAME_EDGE_DIRECTION = 2e-3
+# Partitions with more cells than this (the decomposition itself aside) are not searched:
+# their descents cost much and, on the bench, won next to never.
+MAX_CELLS = 30
+# Descent passes per start, and the best layouts by main lanes swept in full at the end.
+_MAX_PASSES = 6
+FINALISTS = 2
+# Work limit of the search, in lanes counted per vertex of the field (a cheap count costs
+# about 20 us per lane plus _EVAL_OVERHEAD lanes' worth): about 0.1 s on a thesis-size
+# field, a second or two on a 15-hole one. A count, not a clock, so that the same input
+# gives the same layout.
+WORK_PER_VERTEX = 200
+_EVAL_OVERHEAD = 20
+# Cells sharing less boundary than this (m) are not neighbours (they touch at a point).
+_SHARED_EDGE = 1e-3
+
+Cost = tuple[int, float]
 
 
 @dataclass(frozen=True)
 class Layout:
-    """Cells of a field and the lanes that cover it; msa is the sum of the cells' altitudes."""
+    """Cells of a field and the lanes that cover it.
+
+    msa: the baseline's altitude, or for the min-turn layout the sum of the minimum altitudes
+    of the minimum-altitude decomposition (the thesis's figure), whichever cells are flown.
+    """
 
     cells: tuple[Polygon, ...]
     lanes: tuple[Lane, ...]
     msa: float
 
 
-def flown(lanes: tuple[Lane, ...]) -> tuple[int, float]:
+def flown(lanes: Sequence[Lane]) -> tuple[int, float]:
     """How a lane set ranks: fewer lanes (turns) first, then less lane length."""
     return len(lanes), round(sum(ln.length for ln in lanes), 3)
 
@@ -33,14 +83,243 @@ def baseline_layout(field: Polygon, spacing: float, keep_out: BaseGeometry | Non
 
 
 def min_turn_layout(field: Polygon, spacing: float, keep_out: BaseGeometry | None) -> Layout:
-    """The minimum-altitude decomposition's lanes, or the baseline where that flies fewer.
+    """The layout of the decompositions' cells that flies fewest lanes, or the baseline."""
+    base_dirs = baseline_directions(field, spacing, keep_out=keep_out)
+    mains = main_directions(field, MAIN_DIRECTIONS)
+    decs = decompositions(field, directions=mains)
+    offered = _distinct([base_dirs[0], *mains])
+    counter = LaneCounter(field, spacing, keep_out)
+    vertices = len(field.exterior.coords) + sum(len(r.coords) for r in field.interiors)
+    budget = _Budget(WORK_PER_VERTEX * vertices)
+    found: dict[tuple, tuple[Cost, tuple[Polygon, ...], tuple[float, ...]]] = {}
+    # The decomposition first, then the other partitions, smaller (cheaper) ones first.
+    order = [0] + sorted(range(1, len(decs)), key=lambda i: (len(decs[i].cells), i))
+    for i in order:
+        dec = decs[i]
+        if budget.spent:
+            break
+        if i > 0 and len(dec.cells) > MAX_CELLS:
+            continue
+        search = _Search(dec.cells, dec.thetas, counter, offered, budget)
+        # From the cells' own directions, and from all in the baseline's.
+        for start in (dec.thetas, (base_dirs[0],) * len(dec.cells)):
+            cost, thetas = search.descend(start)
+            cells, directions = search.layout(thetas)
+            key = _layout_key(cells, directions)
+            if key not in found or cost < found[key][0]:
+                found[key] = (cost, cells, directions)
+    best: Layout | None = None
+    for _, cells, directions in sorted(found.values(), key=lambda f: f[0])[:FINALISTS]:
+        lanes = sweep(field, cells, directions, spacing, keep_out=keep_out)
+        if best is None or flown(lanes) < flown(best.lanes):
+            best = Layout(cells, lanes, decs[0].msa)
+    assert best is not None
+    # The baseline's own choice, sweeping only the directions that could fly as few lanes.
+    got = best_direction(field, spacing, base_dirs, keep_out=keep_out, at_most=len(best.lanes))
+    if got is not None and flown(got[1]) < flown(best.lanes):
+        return Layout((field,), got[1], altitude(field, got[0]))
+    return best
 
-    The sum of altitudes is the thesis's proxy for turns; the lane count is the turns
-    themselves, so the layout flown with fewer lanes wins.
-    """
-    dec = decompose(field)
-    best = Layout(
-        dec.cells, sweep(field, dec.cells, dec.thetas, spacing, keep_out=keep_out), dec.msa
+
+def main_directions(field: Polygon, count: int) -> list[float]:
+    """The `count` edge normals of the field (in [0, pi)) with the most edge length along them."""
+    edges = ring_edges(field)
+    if len(edges) == 0 or count <= 0:
+        return []
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
+    normals = np.mod(np.arctan2(edges[:, 1], edges[:, 0]) + math.pi / 2.0, math.pi)
+    groups: list[list[float]] = []  # [normal, total length]
+    for i in np.argsort(normals, kind="stable").tolist():
+        if groups and normals[i] - groups[-1][0] < _SAME_EDGE_DIRECTION:
+            groups[-1][1] += float(lengths[i])
+        else:
+            groups.append([float(normals[i]), float(lengths[i])])
+    # The circle of directions closes at pi.
+    if len(groups) > 1 and groups[-1][0] > math.pi - _SAME_EDGE_DIRECTION:
+        groups[0][1] += groups.pop()[1]
+    groups.sort(key=lambda g: (-round(g[1], 6), g[0]))
+    return [g[0] for g in groups[:count]]
+
+
+def _same(a: float, b: float) -> bool:
+    """Whether two sweep directions are one (modulo pi)."""
+    x = (a - b) % math.pi
+    return min(x, math.pi - x) <= DIRECTION_TOL
+
+
+def _distinct(thetas: Sequence[float]) -> list[float]:
+    """The directions in order, each once (modulo pi), in [0, pi)."""
+    out: list[float] = []
+    for th in thetas:
+        if not any(_same(th, u) for u in out):
+            out.append(th % math.pi)
+    return out
+
+
+def _layout_key(cells: Sequence[Polygon], thetas: Sequence[float]) -> tuple:
+    """Equal layouts give equal keys (cells by rounded bounds and area, and their directions)."""
+    return tuple(
+        sorted(
+            (tuple(np.round(c.bounds, 3).tolist()), round(c.area, 1), round(th % math.pi, 6))
+            for c, th in zip(cells, thetas, strict=True)
+        )
     )
-    base = baseline_layout(field, spacing, keep_out)
-    return base if flown(base.lanes) < flown(best.lanes) else best
+
+
+class _Budget:
+    """Work left to the search, in lanes counted."""
+
+    def __init__(self, lanes: int) -> None:
+        self.left = lanes
+
+    def spend(self, lanes: int) -> None:
+        """Count one evaluation that counted `lanes` lanes."""
+        self.left -= lanes + _EVAL_OVERHEAD
+
+    @property
+    def spent(self) -> bool:
+        """Nothing left."""
+        return self.left <= 0
+
+
+class _Search:
+    """Directions for the cells of one partition, by coordinate descent on the lanes flown."""
+
+    def __init__(
+        self,
+        cells: Sequence[Polygon],
+        own: Sequence[float],
+        counter: LaneCounter,
+        offered: Sequence[float],
+        budget: _Budget,
+    ) -> None:
+        self.cells = list(cells)
+        self.own = [th % math.pi for th in own]  # each cell's minimum-altitude direction
+        self.counter = counter
+        self.offered = list(offered)
+        self.budget = budget
+        self.nbrs = self._neighbours()
+        self._cost: dict[tuple[tuple[int, ...], float], Cost] = {}
+        self._poly: dict[tuple[int, ...], BaseGeometry] = {}
+
+    def _neighbours(self) -> list[list[int]]:
+        """Per cell, the cells sharing a stretch of boundary with it, sorted."""
+        n = len(self.cells)
+        arr = np.array(self.cells, dtype=object)
+        tree = shapely.STRtree(arr)
+        nbrs: list[set[int]] = [set() for _ in range(n)]
+        for i in range(n):
+            for j in tree.query(arr[i], predicate="intersects").tolist():
+                if j <= i:
+                    continue
+                if shapely.intersection(arr[i].boundary, arr[j].boundary).length > _SHARED_EDGE:
+                    nbrs[i].add(j)
+                    nbrs[j].add(i)
+        return [sorted(s) for s in nbrs]
+
+    def components(self, thetas: Sequence[float]) -> list[tuple[int, ...]]:
+        """Groups of adjacent cells with one direction, sorted."""
+        n = len(thetas)
+        seen = [False] * n
+        out = []
+        for i in range(n):
+            if seen[i]:
+                continue
+            seen[i] = True
+            stack, comp = [i], []
+            while stack:
+                u = stack.pop()
+                comp.append(u)
+                for v in self.nbrs[u]:
+                    if not seen[v] and _same(thetas[u], thetas[v]):
+                        seen[v] = True
+                        stack.append(v)
+            out.append(tuple(sorted(comp)))
+        return sorted(out)
+
+    def polygon(self, comp: tuple[int, ...]) -> BaseGeometry:
+        """The union of a component's cells."""
+        if comp not in self._poly:
+            self._poly[comp] = (
+                self.cells[comp[0]]
+                if len(comp) == 1
+                else shapely.union_all([self.cells[i] for i in comp])
+            )
+        return self._poly[comp]
+
+    def component_cost(self, comp: tuple[int, ...], theta: float) -> Cost:
+        """Main lanes and their length of one component swept in direction theta."""
+        key = (comp, round(theta % math.pi, 9))
+        if key not in self._cost:
+            count, length = self.counter.count(self.polygon(comp), theta)
+            self.budget.spend(count)
+            self._cost[key] = (count, length)
+        return self._cost[key]
+
+    def cost(self, thetas: Sequence[float]) -> Cost:
+        """Main lanes of the layout (and their length, rounded): lower is better."""
+        count, length = 0, 0.0
+        for comp in self.components(thetas):
+            c, ln = self.component_cost(comp, thetas[comp[0]])
+            count += c
+            length += ln
+        return count, round(length, 3)
+
+    def descend(self, start: Sequence[float]) -> tuple[Cost, tuple[float, ...]]:
+        """Best single-cell, then whole-group direction changes, until none helps.
+
+        A cell may take its own direction or a neighbour's; a group of adjacent cells with
+        one direction a neighbour's, a main edge direction or the baseline's. The budget may
+        stop it early; what it has then is still a layout.
+        """
+        thetas = [th % math.pi for th in start]
+        cur = self.cost(thetas)
+        for _ in range(_MAX_PASSES):
+            improved = False
+            for i in range(len(thetas)):
+                if self.budget.spent:
+                    return cur, tuple(thetas)
+                cands = [self.own[i], *(thetas[j] for j in self.nbrs[i])]
+                got = self._best_move(thetas, [i], cands, cur)
+                if got is not None:
+                    cur, thetas = got
+                    improved = True
+            for comp in self.components(thetas):
+                if self.budget.spent:
+                    return cur, tuple(thetas)
+                cands = [thetas[j] for i in comp for j in self.nbrs[i]] + self.offered
+                got = self._best_move(thetas, list(comp), cands, cur)
+                if got is not None:
+                    cur, thetas = got
+                    improved = True
+            if not improved:
+                break
+        return cur, tuple(thetas)
+
+    def _best_move(
+        self, thetas: list[float], members: list[int], cands: list[float], cur: Cost
+    ) -> tuple[Cost, list[float]] | None:
+        """The best strict improvement from giving `members` one of `cands`, if any."""
+        best: tuple[Cost, list[float]] | None = None
+        for th in _distinct(cands):
+            if all(_same(th, thetas[i]) for i in members):
+                continue
+            trial = list(thetas)
+            for i in members:
+                trial[i] = th
+            c = self.cost(trial)
+            if c < cur and (best is None or c < best[0]):
+                best = (c, trial)
+        return best
+
+    def layout(self, thetas: Sequence[float]) -> tuple[tuple[Polygon, ...], tuple[float, ...]]:
+        """The cells to sweep (components as one polygon each) and their directions."""
+        cells: list[Polygon] = []
+        directions: list[float] = []
+        for comp in self.components(thetas):
+            poly = self.polygon(comp)
+            # A union that rounding left in pieces is swept cell by cell (on one grid).
+            parts = [poly] if isinstance(poly, Polygon) else [self.cells[i] for i in comp]
+            cells += parts
+            directions += [float(thetas[comp[0]])] * len(parts)
+        return tuple(cells), tuple(directions)

@@ -264,13 +264,29 @@ _Item = tuple[float, float, int, float, float]
 _Extents = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
+# shapely's own ufunc behind shapely.clip_by_rect, without the wrapper's argument checks
+# (a third of the time of the many small clips here).
+_CLIP_BY_RECT = getattr(getattr(shapely, "lib", None), "clip_by_rect", shapely.clip_by_rect)
+
+
+def _clip_rect(geom: BaseGeometry, x0: float, y0: float, x1: float, y1: float) -> BaseGeometry:
+    """`geom` clipped to a rectangle: fast rectangle clipping, the general one where it fails."""
+    try:
+        return _CLIP_BY_RECT(geom, x0, y0, x1, y1)
+    except shapely.errors.GEOSException:
+        # A polygon with a near-degenerate pinch (seen on unions of many cells) can come out
+        # of the rotation slightly self-intersecting, and GEOS's rectangle clipper then
+        # fails; the repaired polygon clips with the general intersection.
+        return shapely.intersection(shapely.make_valid(geom), shapely.box(x0, y0, x1, y1))
+
+
 def _band_extents(cell_f: BaseGeometry, lo: np.ndarray, hi: np.ndarray) -> _Extents:
     """(tile index, t0, t1, s0, s1) of every connected piece of cell ∩ tile (rotated frame)."""
     _, t_min, _, t_max = cell_f.bounds
     # Rectangle clipping is an order of magnitude faster than a general intersection; its
     # output may be untidy, but only the pieces' extents are used.
     inter = [
-        shapely.clip_by_rect(cell_f, a, t_min - 1.0, b, t_max + 1.0)
+        _clip_rect(cell_f, a, t_min - 1.0, b, t_max + 1.0)
         for a, b in zip(lo.tolist(), hi.tolist(), strict=True)
     ]
     parts, idx = shapely.get_parts(np.array(inter, dtype=object), return_index=True)
@@ -304,6 +320,10 @@ class _HoleEdges:
         segs = [np.column_stack((c[:-1], c[1:])) for c in map(shapely.get_coordinates, rings)]
         e = np.concatenate(segs) if segs else np.empty((0, 4))
         self.x1, self.y1, self.x2, self.y2 = e[:, 0], e[:, 1], e[:, 2], e[:, 3]
+        # For clip: each edge's offset range and what its crossing point needs.
+        self._lo, self._hi = np.minimum(self.x1, self.x2), np.maximum(self.x1, self.x2)
+        dx = self.x2 - self.x1
+        self._dy, self._dx = self.y2 - self.y1, np.where(dx == 0.0, 1.0, dx)
 
     @property
     def empty(self) -> bool:
@@ -331,16 +351,18 @@ class _HoleEdges:
         idx = np.arange(len(c))
         if self.empty or len(c) == 0:
             return idx, t0, t1
+        # Only edges within the lanes' offset range can cross one.
+        near = np.flatnonzero((self._hi > c.min()) & (self._lo <= c.max()))
+        if len(near) == 0:
+            return idx, t0, t1
         cc = c[:, None]
         # Half-open crossing rule: a line through a vertex crosses exactly one of its edges,
         # and edges along the line do not count (even-odd inside/outside stays consistent).
-        cross = ((self.x1 <= cc) & (cc < self.x2)) | ((self.x2 <= cc) & (cc < self.x1))
+        cross = (self._lo[near] <= cc) & (cc < self._hi[near])
         rows = np.flatnonzero(cross.any(axis=1))
         if len(rows) == 0:
             return idx, t0, t1
-        dx = self.x2 - self.x1
-        safe = np.where(dx == 0.0, 1.0, dx)
-        ty = self.y1 + (cc[rows] - self.x1) * (self.y2 - self.y1) / safe
+        ty = self.y1[near] + (cc[rows] - self.x1[near]) * self._dy[near] / self._dx[near]
         ty = np.sort(np.where(cross[rows], ty, np.inf), axis=1)
         if ty.shape[1] % 2:
             ty = np.column_stack((ty, np.full(len(rows), np.inf)))
@@ -393,40 +415,107 @@ class _Line:
     items: list[_Item]
 
 
-def _nudged(
-    c: np.ndarray, t0: np.ndarray, t1: np.ndarray, edges: _HoleEdges, spacing: float
-) -> np.ndarray:
-    """Offsets moved a little where that keeps much more of a lane off the holes.
+def _clip_nudged(
+    c: np.ndarray, t0: np.ndarray, t1: np.ndarray, edges: _HoleEdges, spacing: float, nudge: bool
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Offsets, moved a little where that keeps much more of a lane off the holes, and the
+    lanes at those offsets minus the holes (edges.clip).
 
     A lane running along a hole edge (common with rectilinear fields) loses its whole length
     to the hole; a shift of a fraction of a metre keeps it at the price of a thin gap.
+    Returns `c` itself if no lane moves (or not `nudge`).
     """
-    if edges.empty or len(c) == 0:
-        return c
-    src, a, b = edges.clip(c, t0, t1)
+    clipped = edges.clip(c, t0, t1)
+    if not nudge or edges.empty or len(c) == 0:
+        return c, clipped
+    src, a, b = clipped
     whole = np.bincount(src, weights=b - a, minlength=len(c))
     hit = np.flatnonzero(whole < (t1 - t0) - LENGTH_EPS)
     if len(hit) == 0:
-        return c
+        return c, clipped
     shifts = np.array([0.0] + [x for n in _NUDGES if n <= _NUDGE_MAX * spacing for x in (n, -n)])
     m = len(hit)
     # All shifts of all cut lanes in one batch: row r * m + i is lane hit[i] shifted by r.
-    src, a, b = edges.clip(
+    bsrc, ba, bb = edges.clip(
         (c[hit][None, :] + shifts[:, None]).ravel(),
         np.tile(t0[hit], len(shifts)),
         np.tile(t1[hit], len(shifts)),
     )
-    piece = b - a
+    piece = bb - ba
     useful = np.where(piece >= MIN_PIECE, piece, 0.0)
-    kept = np.bincount(src, weights=useful, minlength=m * len(shifts)).reshape(len(shifts), m)
+    kept = np.bincount(bsrc, weights=useful, minlength=m * len(shifts)).reshape(len(shifts), m)
     # Imaged area kept against the gap the shift opens beside the lane; ties keep the order
     # of `shifts` (no shift first, then the smallest).
     score = spacing * kept - np.abs(shifts)[:, None] * (t1[hit] - t0[hit])[None, :]
     score = np.round(score / AREA_EPS) * AREA_EPS
     best = np.argmax(score, axis=0)
+    if not best.any():
+        return c, clipped
     out = c.copy()
     out[hit] = c[hit] + shifts[best]
-    return out
+    # The moved lanes' pieces are already in the batch, in the row of their shift.
+    moved = best != 0
+    plain = ~np.isin(src, hit[moved])
+    chosen = np.isin(bsrc, (best * m + np.arange(m))[moved])
+    src2 = np.concatenate((src[plain], hit[bsrc[chosen] % m]))
+    a2 = np.concatenate((a[plain], ba[chosen]))
+    b2 = np.concatenate((b[plain], bb[chosen]))
+    order = np.lexsort((a2, src2))
+    return out, (src2[order], a2[order], b2[order])
+
+
+@dataclass(frozen=True)
+class _Pieces:
+    """Lane pieces of some lines: merged runs split at holes, tiny pieces dropped.
+
+    Piece k lies on offset c[k] from t0[k] to t1[k] and comes from run src[k]; run r merged
+    the sorted items items[first[r]:first[r + 1]], rows of (line, t0, t1, cell, s0, s1).
+    """
+
+    c: np.ndarray
+    t0: np.ndarray
+    t1: np.ndarray
+    src: np.ndarray
+    first: np.ndarray
+    items: np.ndarray
+
+
+def _pieces(
+    lines: list[_Line], holes: _Holes, frame: float, spacing: float, nudge: bool = True
+) -> _Pieces:
+    """Merge each line's intervals into runs, split them at holes, drop tiny pieces."""
+    d = spacing
+    rows = [(i, *it) for i, ln in enumerate(lines) for it in ln.items]
+    if not rows:
+        empty = np.empty(0)
+        return _Pieces(empty, empty, empty, empty.astype(int), empty.astype(int), np.empty((0, 6)))
+    a = np.array(rows, dtype=float)
+    a = a[np.lexsort((a[:, 5], a[:, 4], a[:, 3], a[:, 2], a[:, 1], a[:, 0]))]
+    line, t0, t1, s0, s1 = a[:, 0], a[:, 1], a[:, 2], a[:, 4], a[:, 5]
+    # Within a line, sorted by start, an item joins the run before it when it starts within
+    # MERGE_GAP of the furthest end so far (after a break that is the run's own end).
+    line_start = np.concatenate(([True], line[1:] != line[:-1]))
+    bounds = np.flatnonzero(line_start).tolist() + [len(a)]
+    reach = np.concatenate(
+        [np.maximum.accumulate(t1[i:j]) for i, j in zip(bounds[:-1], bounds[1:], strict=True)]
+    )
+    brk = line_start.copy()
+    brk[1:] |= t0[1:] > reach[:-1] + MERGE_GAP
+    first = np.flatnonzero(brk)
+    last = np.concatenate((first[1:], [len(a)])) - 1
+    r_t0, r_t1 = t0[first], reach[last]
+    s1_max = np.maximum.reduceat(s1, first)
+    s0_min = np.minimum.reduceat(s0, first)
+    # A piece of a tile off the lane's line (a corridor beside a wall) is imaged from
+    # anywhere within half a strip of all its offsets: fly over it, not beside it.
+    lo = np.maximum(s1_max - d / 2.0, s0_min)
+    hi = np.minimum(s0_min + d / 2.0, s1_max)
+    c_line = np.array([ln.c for ln in lines])[line[first].astype(int)]
+    c_arr = np.where(lo <= hi, np.minimum(np.maximum(c_line, lo), hi), c_line)
+    c_arr, (src, p0, p1) = _clip_nudged(c_arr, r_t0, r_t1, holes.edges(frame), spacing, nudge)
+    keep = p1 - p0 >= MIN_PIECE
+    src = src[keep]
+    return _Pieces(c_arr[src], p0[keep], p1[keep], src, first, a)
 
 
 def _lines_to_lanes(
@@ -438,35 +527,27 @@ def _lines_to_lanes(
     nudge: bool = True,
 ) -> list[Lane]:
     """Merge each line's intervals, split them at holes, drop tiny pieces: the lanes."""
-    d = spacing
-    c_list, t0_list, t1_list, who_list = [], [], [], []
-    for ln in lines:
-        for t0, t1, who in _merge_intervals(ln.items, MERGE_GAP):
-            # A piece of a tile off the lane's line (a corridor beside a wall) is imaged from
-            # anywhere within half a strip of all its offsets: fly over it, not beside it.
-            lo = max(max(it[4] for it in who) - d / 2.0, min(it[3] for it in who))
-            hi = min(min(it[3] for it in who) + d / 2.0, max(it[4] for it in who))
-            c_list.append(min(max(ln.c, lo), hi) if lo <= hi else ln.c)
-            t0_list.append(t0)
-            t1_list.append(t1)
-            who_list.append(who)
-    if not c_list:
+    pc = _pieces(lines, holes, frame, spacing, nudge)
+    if len(pc.src) == 0:
         return []
-    edges = holes.edges(frame)
-    t0_arr, t1_arr, c_arr = np.array(t0_list), np.array(t1_list), np.array(c_list)
-    if nudge:
-        c_arr = _nudged(c_arr, t0_arr, t1_arr, edges, spacing)
-    src, t0s, t1s = edges.clip(c_arr, t0_arr, t1_arr)
+    cells = pc.items[:, 3].astype(int)
+    ends = np.concatenate((pc.first[1:], [len(pc.items)])).tolist()
+    starts = pc.first.tolist()
+    # Runs fed by one cell belong to it; a merged one to the cell that contributed most.
+    single = np.minimum.reduceat(cells, pc.first) == np.maximum.reduceat(cells, pc.first)
+    items = pc.items.tolist()
     lanes = []
-    for i, t0, t1 in zip(src.tolist(), t0s.tolist(), t1s.tolist(), strict=True):
-        if t1 - t0 < MIN_PIECE:
-            continue
-        # A merged lane belongs to the cell that contributed most of it.
-        share: dict[int, float] = {}
-        for a, b, cell, *_ in who_list[i]:
-            share[cell] = share.get(cell, 0.0) + max(0.0, min(b, t1) - max(a, t0))
-        cell = max(sorted(share), key=lambda k: share[k])
-        c = float(c_arr[i])
+    for r, c, t0, t1 in zip(
+        pc.src.tolist(), pc.c.tolist(), pc.t0.tolist(), pc.t1.tolist(), strict=True
+    ):
+        if single[r]:
+            cell = int(cells[starts[r]])
+        else:
+            share: dict[int, float] = {}
+            for _, a, b, cl, *_ in items[starts[r] : ends[r]]:
+                k = int(cl)
+                share[k] = share.get(k, 0.0) + max(0.0, min(b, t1) - max(a, t0))
+            cell = max(sorted(share), key=lambda k: share[k])
         lanes.append(Lane(_from_frame(c, t0, frame), _from_frame(c, t1, frame), cell, thetas[cell]))
     return lanes
 
@@ -554,8 +635,22 @@ def _main_lanes(
 
     With `fit`, cells whose lanes merge with no neighbour's get offsets fitted to their holes.
     """
-    d = spacing
     lanes: list[Lane] = []
+    for frame, lines in _main_lines(cells, thetas, spacing, holes, fit):
+        lanes.extend(_lines_to_lanes(lines, holes, thetas, frame, spacing))
+    return lanes
+
+
+def _main_lines(
+    cells: Sequence[Polygon],
+    thetas: Sequence[float],
+    spacing: float,
+    holes: _Holes,
+    fit: bool = True,
+) -> list[tuple[float, list[_Line]]]:
+    """The lines of the main lanes, per direction group: (frame angle, lines)."""
+    d = spacing
+    out: list[tuple[float, list[_Line]]] = []
     for gi, (frame, members) in enumerate(_group_directions(thetas)):
         edges = holes.edges(frame)
         cells_f = {j: _to_frame(cells[j], frame) for j in members if cells[j].area > AREA_EPS}
@@ -589,8 +684,8 @@ def _main_lanes(
         lines = {}
         for j in order:
             _gather(lines, frame, j, tilings[j], extents[j])
-        lanes.extend(_lines_to_lanes(list(lines.values()), holes, thetas, frame, d))
-    return lanes
+        out.append((frame, list(lines.values())))
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -687,6 +782,14 @@ def _edge_candidates(
     return out
 
 
+def _polygonal(geom: BaseGeometry) -> BaseGeometry:
+    """The areal part of `geom`: cells that touch the field's edge add lines and points."""
+    if geom.geom_type in ("Polygon", "MultiPolygon"):
+        return geom
+    parts = [g for g in shapely.get_parts(geom) if g.geom_type in ("Polygon", "MultiPolygon")]
+    return shapely.union_all(parts) if parts else Polygon()
+
+
 def _patch(
     field: Polygon,
     cells: Sequence[Polygon],
@@ -702,7 +805,7 @@ def _patch(
     edges. Picking them is a set cover, solved greedily (lazily: gains only shrink).
     """
     cells_arr = np.array(cells, dtype=object)
-    region = shapely.intersection(shapely.union_all(cells_arr), field)
+    region = _polygonal(shapely.intersection(shapely.union_all(cells_arr), field))
     area = region.area
     if area <= AREA_EPS:
         return lanes
@@ -788,9 +891,59 @@ def sweep(
     return tuple(lanes)
 
 
+class LaneCounter:
+    """Lanes of single cells before patching, for ranking candidate layouts fast.
+
+    The holes (and keep-out areas) of one field are prepared once; `lanes` then costs about a
+    millisecond per cell on a thesis-size field.
+    """
+
+    def __init__(
+        self,
+        field: Polygon,
+        spacing: float,
+        keep_out: BaseGeometry | None = None,
+        *,
+        fit: bool = True,
+    ) -> None:
+        _check_spacing(spacing)
+        self.spacing = spacing
+        self.fit = fit  # False: skip fitting offsets to holes (faster, a lane off at times)
+        self._holes = _Holes(field, keep_out)
+
+    def lanes(self, cell: BaseGeometry, theta: float) -> list[Lane]:
+        """The main lanes of `cell` alone in direction `theta` (no patches), never over holes."""
+        return _main_lanes([cell], [theta], self.spacing, self._holes, fit=self.fit)
+
+    def count(self, cell: BaseGeometry, theta: float) -> tuple[int, float]:
+        """How many main lanes `lanes` gives, and their total length (to rounding)."""
+        n, length = 0, 0.0
+        for frame, lines in _main_lines([cell], [theta], self.spacing, self._holes, self.fit):
+            pc = _pieces(lines, self._holes, frame, self.spacing)
+            n += len(pc.src)
+            length += float((pc.t1 - pc.t0).sum())
+        return n, length
+
+
 def _flown_cost(lanes: Sequence[Lane], theta: float) -> tuple[int, float, float]:
     """Ranking of a single-direction sweep: lanes, then total length, then angle."""
     return (len(lanes), round(sum(ln.length for ln in lanes), 6), theta)
+
+
+def _main_cost(
+    field: Polygon, theta: float, spacing: float, holes: _Holes
+) -> tuple[int, float, float]:
+    """`_flown_cost` of the field's main lanes (no fitting), without building the lanes."""
+    count, lengths = 0, []
+    for frame, lines in _main_lines([field], [theta], spacing, holes, fit=False):
+        pc = _pieces(lines, holes, frame, spacing)
+        count += len(pc.src)
+        # The same arithmetic as Lane.length of the lanes `_from_frame` would build.
+        c, n = math.cos(frame), math.sin(frame)
+        x0, y0 = pc.c * c - pc.t0 * n, pc.c * n + pc.t0 * c
+        x1, y1 = pc.c * c - pc.t1 * n, pc.c * n + pc.t1 * c
+        lengths += map(math.hypot, (x1 - x0).tolist(), (y1 - y0).tolist())
+    return count, round(sum(lengths), 6), theta
 
 
 def _check_spacing(spacing: float) -> None:
@@ -812,6 +965,24 @@ def single_direction_sweep(
     to the field and splitting at holes), then total lane length, then angle; the best few
     are re-ranked with the full sweep (patches included). Returns (theta, lanes).
     """
+    thetas = baseline_directions(field, spacing, step_deg, keep_out=keep_out)
+    best = best_direction(field, spacing, thetas, keep_out=keep_out)
+    assert best is not None
+    return best
+
+
+def baseline_directions(
+    field: Polygon,
+    spacing: float,
+    step_deg: float = 1.0,
+    *,
+    keep_out: BaseGeometry | None = None,
+) -> tuple[float, ...]:
+    """The directions the baseline re-ranks with the full sweep, best main-lane count first.
+
+    Directions k * step_deg in [0, 180) ranked by their main lanes (before patches), then
+    total lane length, then angle.
+    """
     _check_spacing(spacing)
     if not (math.isfinite(step_deg) and step_deg > 0.0):
         raise PlanningError(f"angle step must be a positive number of degrees, got {step_deg}")
@@ -820,15 +991,35 @@ def single_direction_sweep(
     ranked = []
     for k in range(n):
         theta = math.radians(k * step_deg)
-        lanes = _main_lanes([field], [theta], spacing, holes, fit=False)
-        ranked.append(_flown_cost(lanes, theta))
+        ranked.append(_main_cost(field, theta, spacing, holes))
     ranked.sort()
-    # Patches only show in the full sweep: re-rank the best few with it.
+    return tuple(theta for _, _, theta in ranked[:_BASELINE_RERANK])
+
+
+def best_direction(
+    field: Polygon,
+    spacing: float,
+    thetas: Sequence[float],
+    *,
+    keep_out: BaseGeometry | None = None,
+    at_most: int | None = None,
+) -> tuple[float, tuple[Lane, ...]] | None:
+    """Of `thetas`, the one whose full sweep of the whole field flies fewest lanes.
+
+    Ties go to less lane length, then the smaller angle. With `at_most`, a direction whose
+    main lanes alone are more than that is not swept (patches only add lanes): the answer is
+    the same whenever it flies at most `at_most` lanes, and None if no direction can.
+    """
+    _check_spacing(spacing)
+    holes = _Holes(field, keep_out)
     best: tuple[tuple[int, float, float], float, tuple[Lane, ...]] | None = None
-    for _, _, theta in ranked[:_BASELINE_RERANK]:
+    for theta in thetas:
+        if at_most is not None and len(_main_lanes([field], [theta], spacing, holes)) > at_most:
+            continue
         lanes = sweep(field, [field], [theta], spacing, keep_out=keep_out)
         cost = _flown_cost(lanes, theta)
         if best is None or cost < best[0]:
             best = (cost, theta, lanes)
-    assert best is not None
+    if best is None or (at_most is not None and len(best[2]) > at_most):
+        return None
     return best[1], best[2]
