@@ -149,7 +149,8 @@ def test_path_is_flyable_and_matches_length(a, b, r):
     assert_flyable(path, a, b, r)
     expected = length(a, b, r)
     assert path_length(path) == pytest.approx(expected, rel=1e-9, abs=tol(r))
-    assert expected >= math.dist(a[:2], b[:2]) - 1e-9
+    # poses closer than the tolerance are the same pose (length 0)
+    assert expected >= math.dist(a[:2], b[:2]) - 1e-6
 
 
 @settings(max_examples=100, deadline=None)
