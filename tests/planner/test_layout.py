@@ -1,0 +1,220 @@
+"""Layouts: the min-turn layout flies no more lanes than the baseline, covers and avoids holes."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely import affinity
+from shapely.geometry import LineString, Polygon, box
+from shapely.geometry.polygon import orient
+from shapely.ops import unary_union
+
+from geo.read import load
+from planner.coverage import coverage_fraction, length_over
+from planner.decompose import decompose, decompositions
+from planner.layout import Layout, baseline_layout, flown, main_directions, min_turn_layout
+from planner.sweep import LaneCounter, baseline_directions, best_direction, single_direction_sweep
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+RULE = 0.995  # DESIGN.md: imaged legs widened by d/2 cover >= 99.5 % of the field
+HOLE_TOL = 1e-6
+
+
+def holes_of(field: Polygon) -> Polygon:
+    """The field's holes as one geometry."""
+    return unary_union([Polygon(r) for r in field.interiors])
+
+
+def assert_flyable(field: Polygon, lay: Layout, d: float) -> None:
+    """The layout images the field to the rule and flies no imaging lane over a hole."""
+    holes = holes_of(field)
+    assert holes.is_empty or length_over(lay.lanes, holes) <= HOLE_TOL
+    assert coverage_fraction(field, lay.lanes, d) >= RULE
+    # Lanes point at cells of the layout, and the cells cover the field.
+    assert all(0 <= ln.cell < len(lay.cells) for ln in lay.lanes)
+    assert unary_union(lay.cells).symmetric_difference(field).area < 1e-3 * field.area
+
+
+def bench(name: str) -> tuple[Polygon, float, Polygon | None]:
+    """A bench field in local metres, its lane spacing and its no-fly zones (if any)."""
+    job = load([DATA / f"{name}.geojson"])
+    keep_out = unary_union(job.nofly) if job.nofly else None
+    return job.fields[0], float(job.field_properties[0]["lane_spacing_m"]), keep_out
+
+
+# --------------------------------------------------------------------------------------------
+# random fields
+
+
+@st.composite
+def nonconvex_fields(draw):
+    """A union of 1-3 rotated rectangles (an L, a T, a cross...) with 0-2 small holes."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    spin = float(rng.uniform(0.0, 180.0))
+    parts = [box(0.0, 0.0, float(rng.uniform(300.0, 700.0)), float(rng.uniform(150.0, 400.0)))]
+    for _ in range(int(rng.integers(0, 3))):
+        x0, y0 = rng.uniform(0.0, 400.0, 2)
+        w, h = rng.uniform(60.0, 350.0, 2)
+        tilt = float(rng.choice([0.0, 0.0, 35.0]))
+        parts.append(affinity.rotate(box(x0, y0, x0 + w, y0 + h), tilt, origin=(x0, y0)))
+    outer = unary_union(parts)
+    if outer.geom_type != "Polygon" or outer.interiors:
+        outer = parts[0]
+    outer = affinity.rotate(outer.simplify(0.01), spin, origin=(0, 0))
+    inner = outer.buffer(-15.0)
+    holes: list[Polygon] = []
+    for _ in range(int(rng.integers(0, 3))):
+        if inner.is_empty:
+            break
+        minx, miny, maxx, maxy = inner.bounds
+        cx, cy = rng.uniform(minx, maxx), rng.uniform(miny, maxy)
+        hw, hh = rng.uniform(8.0, 50.0, 2)
+        hole = affinity.rotate(box(cx - hw, cy - hh, cx + hw, cy + hh), float(rng.uniform(0, 180)))
+        if inner.contains(hole) and all(hole.distance(o) > 10.0 for o in holes):
+            holes.append(hole)
+    field = orient(Polygon(outer.exterior.coords, [h.exterior.coords for h in holes]))
+    return field, float(draw(st.sampled_from([25.0, 40.0])))
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(nonconvex_fields())
+def test_random_fields_are_covered_avoid_holes_and_fly_no_more_than_the_baseline(case):
+    field, d = case
+    if not field.is_valid or field.area < 10 * d * d:
+        return
+    lay = min_turn_layout(field, d, None)
+    assert_flyable(field, lay, d)
+    assert flown(lay.lanes) <= flown(baseline_layout(field, d, None).lanes)
+
+
+# --------------------------------------------------------------------------------------------
+# bench fields
+
+
+@pytest.mark.parametrize("name", ["thesis-spiral", "vm25-03", "ac300-ac5-0000"])
+def test_bench_fields_fly_no_more_lanes_than_the_baseline(name):
+    field, d, keep_out = bench(name)
+    lay = min_turn_layout(field, d, keep_out)
+    base = baseline_layout(field, d, keep_out)
+    assert_flyable(field, lay, d)
+    assert len(lay.lanes) <= len(base.lanes)
+
+
+def test_a_comb_of_slanted_holes_flies_fewer_lanes_than_the_baseline():
+    field, d, _ = bench("thesis-comb-holes")
+    lay = min_turn_layout(field, d, None)
+    assert_flyable(field, lay, d)
+    # 53 for the baseline: cells along the slanted holes need fewer patch lanes.
+    assert len(lay.lanes) < len(baseline_layout(field, d, None).lanes)
+    assert lay.msa == pytest.approx(decompose(field).msa)
+
+
+def test_no_lane_crosses_a_no_fly_zone():
+    # The farm's airstrip zone lies beside the field (lanes may reach past its edge); a zone
+    # over a corner of an L-shaped field and one over the middle of a hole-free one.
+    field, d, keep_out = bench("farm-150ha-u-two-holes")
+    cases = [(field, d, keep_out)]
+    ell = orient(Polygon([(0, 0), (800, 0), (800, 300), (300, 300), (300, 700), (0, 700)]))
+    cases.append((ell, 30.0, box(650.0, 200.0, 900.0, 400.0)))
+    cases.append((box(0, 0, 600, 400), 25.0, box(250.0, 150.0, 330.0, 260.0)))
+    for field, d, keep_out in cases:
+        lay = min_turn_layout(field, d, keep_out)
+        assert not any(LineString([ln.a, ln.b]).intersects(keep_out) for ln in lay.lanes)
+        assert len(lay.lanes) <= len(baseline_layout(field, d, keep_out).lanes)
+        # What the zone leaves of the field is still imaged.
+        assert coverage_fraction(field.difference(keep_out), lay.lanes, d) >= RULE
+
+
+def test_an_x_flies_each_arm_along_its_length():
+    d = 30.0
+    arm = box(-600.0, -60.0, 600.0, 60.0)
+    field = orient(unary_union([arm, affinity.rotate(arm, 90.0, origin=(0, 0))]))
+    lay = min_turn_layout(field, d, None)
+    assert_flyable(field, lay, d)
+    # One direction needs 1200 / 30 = 40 lanes; the arms each along their length need 4 + 4
+    # and the overlap nothing more.
+    assert len(baseline_layout(field, d, None).lanes) >= 40
+    assert len(lay.lanes) <= 12
+    assert len({round(ln.theta % math.pi, 6) for ln in lay.lanes}) == 2
+
+
+def test_cells_of_one_direction_are_flown_as_one():
+    # A U: the decomposition's cells are the two arms and the base; flown in one direction
+    # across the arms, their lanes run on through the base.
+    d = 25.0
+    field = orient(Polygon([(0, 0), (600, 0), (600, 500), (450, 500), (450, 150), (150, 150),
+                            (150, 500), (0, 500)]))  # fmt: skip
+    lay = min_turn_layout(field, d, None)
+    assert_flyable(field, lay, d)
+    assert len(lay.lanes) <= len(baseline_layout(field, d, None).lanes)
+    assert len(lay.cells) <= len(decompose(field).cells)
+
+
+def test_the_same_field_gives_the_same_layout():
+    field, d, _ = bench("thesis-spiral")
+    a, b = min_turn_layout(field, d, None), min_turn_layout(field, d, None)
+    assert a.lanes == b.lanes
+    assert [c.wkt for c in a.cells] == [c.wkt for c in b.cells]
+
+
+def test_the_baseline_layout_is_the_single_direction_sweep():
+    field, d, _ = bench("vm25-03")
+    theta, lanes = single_direction_sweep(field, d)
+    base = baseline_layout(field, d, None)
+    assert base.lanes == lanes and base.cells == (field,)
+
+
+# --------------------------------------------------------------------------------------------
+# the pieces
+
+
+def test_main_directions_weigh_edges_by_length():
+    rect = affinity.rotate(box(0, 0, 900, 100), 30.0, origin=(0, 0))
+    dirs = main_directions(rect, 3)
+    assert len(dirs) == 2  # a rectangle has two edge directions
+    # The long edges' normal first (1800 m of edges along it against 200 m).
+    assert math.degrees(dirs[0]) == pytest.approx(120.0)
+    assert math.degrees(dirs[1]) == pytest.approx(30.0)
+    assert main_directions(rect, 0) == []
+
+
+def test_decompositions_start_with_the_decomposition_and_are_partitions():
+    field, _, _ = bench("thesis-comb-holes")
+    decs = decompositions(field, directions=main_directions(field, 3))
+    first = decompose(field)
+    assert decs[0].cells == first.cells and decs[0].msa == pytest.approx(first.msa)
+    assert len(decs) > 2
+    keys = set()
+    for dec in decs:
+        union = unary_union(dec.cells)
+        assert union.symmetric_difference(field).area < 1e-3
+        assert sum(c.area for c in dec.cells) == pytest.approx(field.area, rel=1e-9)
+        assert dec.msa >= first.msa - 1e-6  # the first has the least altitude
+        keys.add(tuple(sorted(round(c.area, 3) for c in dec.cells)))
+    assert len(keys) == len(decs)
+
+
+def test_lane_counter_counts_the_main_lanes():
+    field, d, _ = bench("thesis-comb-holes")
+    for fit in (True, False):
+        counter = LaneCounter(field, d, fit=fit)
+        for theta in (0.0, 0.7, math.pi / 2):
+            lanes = counter.lanes(field, theta)
+            count, length = counter.count(field, theta)
+            assert count == len(lanes)
+            assert length == pytest.approx(sum(ln.length for ln in lanes), rel=1e-9)
+
+
+def test_best_direction_skips_only_directions_that_cannot_fly_few_enough():
+    field, d, _ = bench("vm25-03")
+    thetas = baseline_directions(field, d)
+    assert 1 <= len(thetas) <= 5
+    theta, lanes = best_direction(field, d, thetas)
+    assert (theta, lanes) == single_direction_sweep(field, d)
+    assert best_direction(field, d, thetas, at_most=len(lanes)) == (theta, lanes)
+    assert best_direction(field, d, thetas, at_most=len(lanes) - 1) is None
