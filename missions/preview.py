@@ -11,10 +11,7 @@ import html
 import io
 import json
 import math
-import os
-import tempfile
 from collections.abc import Iterable, Sequence
-from contextlib import suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,7 +23,7 @@ from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
 
 from geo.frame import LocalFrame
-from missions.atomic import write_text_atomic
+from missions.atomic import write_bytes_atomic, write_text_atomic
 from missions.errors import MissionError
 
 PNG_SIZE_PX = (1600, 1200)
@@ -424,32 +421,6 @@ def _gaps(scene: Scene, swaths: Sequence[BaseGeometry]) -> list[Polygon]:
     # A grid-snapped difference: slivers of float noise along swath edges are not gaps.
     missed = shapely.set_precision(unary_union(scene.fields).difference(unary_union(swaths)), 0.01)
     return [p for p in _polygons(missed) if p.area > 1.0]
-
-
-def _read_umask() -> int:
-    # As missions.atomic: read once at import, before any threads write.
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-_FILE_MODE = 0o666 & ~_read_umask()
-
-
-def _write_bytes_atomic(path: Path, data: bytes) -> None:
-    """Write `data` to `path` via a temp file in the same directory, fsync, os.replace."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, _FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        with suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
 
 
 # ----------------------------------------------------------------------------- PNG
@@ -851,7 +822,7 @@ def render_png(out_dir: Path, path: Path | None = None) -> Path:
 
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=_DPI, metadata={"Software": None})
-    _write_bytes_atomic(path, buf.getvalue())
+    write_bytes_atomic(path, buf.getvalue())
     return path
 
 
