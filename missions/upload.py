@@ -963,6 +963,33 @@ def _serve(
     return UploadResult(sysid, True, n, time.monotonic() - t0, None, nf, link.url)
 
 
+def per_vehicle(
+    wires: Mapping[int, Sequence[WireItem]], serve: Callable[[int], UploadResult]
+) -> list[UploadResult]:
+    """serve(sysid) for every vehicle, each in its own thread; results in sysid order.
+
+    A vehicle whose serve raises fails alone, with the error as its result: a bug must never
+    pass for a vehicle's success.
+    """
+    results: dict[int, UploadResult] = {}
+
+    def work(s: int) -> None:
+        try:
+            results[s] = serve(s)
+        except Exception as e:
+            results[s] = UploadResult(s, False, len(wires[s]), 0.0, f"internal error: {e!r}")
+
+    threads = [
+        threading.Thread(target=work, args=(s,), name=f"vehicle {s}", daemon=True)
+        for s in sorted(wires)
+    ]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    return [results[s] for s in sorted(wires)]
+
+
 def upload_team(
     plans: Mapping[int, Sequence[MissionItem]],
     urls: Sequence[str | Link],
@@ -1025,33 +1052,20 @@ def upload_team(
                 opened.append(Link(u))
                 links.append(opened[-1])
         deadline = time.monotonic() + timeout_s
-        results: dict[int, UploadResult] = {}
-
-        def work(s: int) -> None:
-            try:
-                results[s] = _serve(
-                    s,
-                    links,
-                    wires[s],
-                    fences.get(s, []),
-                    clear=clear,
-                    set_current=set_current,
-                    deadline=deadline,
-                    timing=timing,
-                    report=reporters[s],
-                )
-            except Exception as e:  # a bug must not pass for a vehicle's success
-                results[s] = UploadResult(s, False, len(wires[s]), 0.0, f"internal error: {e!r}")
-
-        threads = [
-            threading.Thread(target=work, args=(s,), name=f"vehicle {s}", daemon=True)
-            for s in sysids
-        ]
-        for th in threads:
-            th.start()
-        for th in threads:
-            th.join()
-        return [results[s] for s in sysids]
+        return per_vehicle(
+            wires,
+            lambda s: _serve(
+                s,
+                links,
+                wires[s],
+                fences.get(s, []),
+                clear=clear,
+                set_current=set_current,
+                deadline=deadline,
+                timing=timing,
+                report=reporters[s],
+            ),
+        )
     finally:
         for link in opened:
             link.close()

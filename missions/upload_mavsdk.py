@@ -34,6 +34,7 @@ from missions.upload import (
     UploadResult,
     WireItem,
     compare,
+    per_vehicle,
 )
 
 # What MAVSDK makes of the vehicle's MAV_MISSION_* NACKs (MAVSDK's mission transfer code).
@@ -294,33 +295,20 @@ def upload_team_mavsdk(
     gcs = _Gcs(urls)
     try:
         deadline = time.monotonic() + timeout_s
-        results: dict[int, UploadResult] = {}
-
-        def work(s: int) -> None:
-            try:
-                results[s] = _serve(
-                    gcs,
-                    s,
-                    wires[s],
-                    fences.get(s, []),
-                    clear=clear,
-                    set_current=set_current,
-                    deadline=deadline,
-                    budget=give_up_s,
-                    report=reporters[s],
-                )
-            except Exception as e:  # a bug must not pass for a vehicle's success
-                results[s] = UploadResult(s, False, len(wires[s]), 0.0, f"internal error: {e!r}")
-
-        threads = [
-            threading.Thread(target=work, args=(s,), name=f"vehicle {s}", daemon=True)
-            for s in wires
-        ]
-        for th in threads:
-            th.start()
-        for th in threads:
-            th.join()
-        return [results[s] for s in sorted(wires)]
+        return per_vehicle(
+            wires,
+            lambda s: _serve(
+                gcs,
+                s,
+                wires[s],
+                fences.get(s, []),
+                clear=clear,
+                set_current=set_current,
+                deadline=deadline,
+                budget=give_up_s,
+                report=reporters[s],
+            ),
+        )
     finally:
         gcs.close()
 
