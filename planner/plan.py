@@ -76,10 +76,17 @@ class Coverage:
 
 
 def lanes_for(
-    fields: Sequence[Polygon], options: PlanOptions, nofly: Sequence[Polygon] = ()
+    fields: Sequence[Polygon],
+    options: PlanOptions,
+    nofly: Sequence[Polygon] = (),
+    holes: Sequence[Polygon] = (),
 ) -> Coverage:
-    """Cells and sweep lanes covering every field with the chosen strategy."""
-    keep_out = unary_union(list(nofly)) if nofly else None
+    """Cells and sweep lanes covering every field with the chosen strategy.
+
+    Lanes never cross `nofly`, nor `holes`: areas not to image beyond the fields' own holes (a
+    team cell's neighbouring holes of the whole field).
+    """
+    keep_out = unary_union([*nofly, *holes]) if (nofly or holes) else None
     layout = min_turn_layout if options.strategy == "min-turn" else baseline_layout
     cells: list[Polygon] = []
     lanes: list[Lane] = []
@@ -174,11 +181,15 @@ def plan_coverage(
     *,
     nofly: Sequence[Polygon] = (),
     end: Pose | None = None,
+    holes: Sequence[Polygon] = (),
 ) -> tuple[Coverage, Route]:
-    """The lanes over every field and a route flying them from `start` (to `end`)."""
+    """The lanes over every field and a route flying them from `start` (to `end`).
+
+    `holes`: more areas not to image (transitions may cross them), as in lanes_for.
+    """
     t0 = time.perf_counter()
-    cover = lanes_for(fields, options, nofly)
-    holes = unary_union([Polygon(r) for f in fields for r in f.interiors])
+    cover = lanes_for(fields, options, nofly, holes)
+    holes = unary_union([*holes, *(Polygon(r) for f in fields for r in f.interiors)])
     zones = unary_union(list(nofly))
     straight = max(options.lead_in, options.run_out)
     # a lane end facing a zone needs its straight and then a turn's radius of room

@@ -1349,8 +1349,12 @@ class _Routes:
         options: PlanOptions,
         nofly: Sequence[Polygon],
         ends: Sequence[Pose | None],
+        cells: Sequence[Polygon],
     ) -> None:
         self.starts, self.options, self.nofly, self.ends = starts, options, nofly, ends
+        # the whole field's holes: a cell's lanes must not reach into a neighbouring hole
+        whole = shapely.union_all(list(cells))
+        self.holes = [Polygon(r) for p in getattr(whole, "geoms", [whole]) for r in p.interiors]
         self._cache: dict[tuple[int, bytes], Route | None] = {}
         self.planned = 0
         self.errors: list[str] = []
@@ -1362,7 +1366,12 @@ class _Routes:
             return self._cache[key], False
         try:
             _, route = plan_coverage(
-                [cell], self.starts[i], self.options, nofly=self.nofly, end=self.ends[i]
+                [cell],
+                self.starts[i],
+                self.options,
+                nofly=self.nofly,
+                end=self.ends[i],
+                holes=self.holes,
             )
         except (PlanningError, shapely.errors.GEOSException, ValueError) as err:
             # A candidate cell the planner cannot fly is a rejected candidate (the caller
@@ -1511,7 +1520,7 @@ def refine_by_routes(
     if len(starts) != len(cells):
         raise PlanningError(f"{len(cells)} cells for {len(starts)} vehicles")
     ends_ = list(ends) if ends is not None else [None] * len(cells)
-    planner = _Routes(starts, options, nofly, ends_)
+    planner = _Routes(starts, options, nofly, ends_, cells)
     if routes is None:
         found = [planner.route(i, c)[0] for i, c in enumerate(cells)]
         if any(r is None for r in found):
@@ -1606,7 +1615,7 @@ def plan_team(
         initial=initial,
     )
     t_split = time.perf_counter() - t0
-    planner = _Routes(starts, options, nofly, ends_)
+    planner = _Routes(starts, options, nofly, ends_, [area])
     found = [planner.route(i, c)[0] for i, c in enumerate(split.initial_cells)]
     if any(r is None for r in found):
         raise PlanningError(

@@ -94,14 +94,24 @@ def test_same_input_same_files(tmp_path):
         assert (a / f).read_bytes() == (b / f).read_bytes(), f
 
 
-def test_team_missions_split_the_field_and_pass_the_rules(tmp_path, mission_raw):
-    job = load([DATA / "farm-150ha-u-two-holes.geojson"])
+@pytest.mark.parametrize(
+    "path",
+    [
+        DATA / "farm-150ha-u-two-holes.geojson",
+        DATA.parents[1] / "examples" / "riverina-team.geojson",
+    ],
+)
+def test_team_missions_split_the_field_and_pass_the_rules(tmp_path, mission_raw, path):
+    job = load([path])
+    props = job.field_properties[0]
     settings = MissionSettings(trigger_distance_m=30.0)
-    options = PlanOptions(50.0, 45.0, min_lane_length=settings.switch_distance_m)
+    options = PlanOptions(
+        props["lane_spacing_m"], props["turn_radius_m"], min_lane_length=settings.switch_distance_m
+    )
     plan = plan_job(job, options, settings, vehicles=3)
     info = write_outputs(plan, tmp_path / "team", preview=False)
     assert [v["id"] for v in info["vehicles"]] == [1, 2, 3]
-    assert violations(plan.check) == []
+    assert violations(plan.check) == []  # includes no imaging over any hole of the field
     assert plan.check["coverage_fraction"] >= 0.995
     for key in ("max_chi", "range_chi", "makespan_m", "balance", "initial"):
         assert key in info
