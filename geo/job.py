@@ -21,6 +21,8 @@ class Area:
     polygon: Polygon
     where: str
     properties: dict = field(default_factory=dict, compare=False)
+    # per ring (exterior, then holes): each vertex's index in the file, for error messages
+    vertex_indices: tuple = field(default=(), compare=False)
 
 
 @dataclass(frozen=True)

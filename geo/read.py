@@ -333,9 +333,7 @@ def _clean_areas(raws: Iterable[_RawArea]) -> list[Area]:
             lonlat[:, 0] = unwrap_longitudes(lonlat[:, 0], ref)
             rings.append((lonlat, idx))
         poly = Polygon(rings[0][0], [h[0] for h in rings[1:]])
-        props = dict(r.properties)
-        props["_rings"] = rings  # original vertex indices, for messages after projection
-        out.append(Area(r.name, poly, r.where, props))
+        out.append(Area(r.name, poly, r.where, dict(r.properties), tuple(i for _, i in rings)))
     return out
 
 
@@ -348,11 +346,13 @@ def job_frame(job: Job) -> LocalFrame:
 
 def _local_polygon(area: Area, frame: LocalFrame) -> Polygon:
     rings_xy = []
-    for k, (lonlat, idx) in enumerate(area.properties["_rings"]):
+    rings = [area.polygon.exterior, *area.polygon.interiors]
+    for k, (ring, idx) in enumerate(zip(rings, area.vertex_indices, strict=True)):
         label = area.where if k == 0 else f"{area.where}, hole {k}"
+        lonlat = np.asarray(ring.coords)[:-1]
         x, y = frame.to_local(lonlat[:, 0], lonlat[:, 1])
         xy = np.column_stack((x, y))
-        check_ring_simple(xy, idx, lonlat, label, frame.to_geo)
+        check_ring_simple(xy, idx, label, frame.to_geo)
         rings_xy.append(xy)
     exterior = orient(Polygon(rings_xy[0]), 1.0)
     holes = [Polygon(h) for h in rings_xy[1:]]
@@ -383,7 +383,7 @@ def localize(job: Job, frame: LocalFrame | None = None) -> LocalJob:
             raise InputError(f"{q.where}: launch point is more than 50 km from the field")
         heading = None if q.heading_deg is None else math.radians(90.0 - q.heading_deg)
         launches.append(LocalLaunch(float(x[0]), float(y[0]), heading, q.id))
-    props = tuple({k: v for k, v in a.properties.items() if k != "_rings"} for a in job.fields)
+    props = tuple(a.properties for a in job.fields)
     return LocalJob(frame, fields, tuple(a.name for a in job.fields), props, nofly, tuple(launches))
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from shapely.geometry import LineString, Polygon
@@ -79,9 +80,7 @@ def first_self_intersection(xy: np.ndarray) -> tuple[int, int, tuple[float, floa
     return None
 
 
-def check_ring_simple(
-    xy: np.ndarray, orig_idx: np.ndarray, lonlat: np.ndarray, where: str, to_geo
-) -> None:
+def check_ring_simple(xy: np.ndarray, orig_idx: np.ndarray, where: str, to_geo: Callable) -> None:
     """Raise InputError naming the crossing edges and the location if the ring self-intersects."""
     hit = first_self_intersection(xy)
     if hit is None:

@@ -218,8 +218,7 @@ def plan_coverage(
         cells=len(cover.cells),
         sum_min_altitude_m=cover.msa,
         coverage_fraction=sum(
-            coverage_fraction(f, [ln for ln in cover.lanes], options.spacing) * f.area
-            for f in fields
+            coverage_fraction(f, cover.lanes, options.spacing) * f.area for f in fields
         )
         / area.area,
         lane_length_over_holes_m=length_over(cover.lanes, holes) if not holes.is_empty else 0.0,
