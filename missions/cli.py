@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import sys
+import time
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
@@ -36,6 +37,7 @@ from planner.altitude import min_altitude
 from planner.decompose import decompose
 from planner.errors import PlanningError
 from planner.plan import STRATEGIES, TOUR_SOLVERS, PlanOptions
+from planner.progress import reporting
 
 # Everything a user can cause; the CLI reports these on one line with exit status 2.
 USER_ERRORS = (InputError, PlanningError, MissionError)
@@ -261,16 +263,21 @@ def cmd_plan(args: argparse.Namespace) -> int:
         lat, lon, hd = _latlon(text, "--launch", True)
         x, y = job.frame.to_local([lon], [lat])
         launches.append((float(x[0]), float(y[0]), None if hd is None else math.radians(90.0 - hd)))
-    plan = plan_job(
-        job,
-        options,
-        settings,
-        launches,
-        vehicles=args.vehicles,
-        endurance_s=endurance_s,
-        reopt=not args.no_reopt,
-    )
-    info = write_outputs(plan, args.output, used, preview=not args.no_preview)
+    bars = _Bars(["planning"], sys.stderr.isatty() and not args.quiet)
+    with reporting(lambda *state: bars("planning", *state)):
+        try:
+            plan = plan_job(
+                job,
+                options,
+                settings,
+                launches,
+                vehicles=args.vehicles,
+                endurance_s=endurance_s,
+                reopt=not args.no_reopt,
+            )
+            info = write_outputs(plan, args.output, used, preview=not args.no_preview)
+        finally:
+            bars.clear()
     if args.json:
         print(json.dumps(info, indent=1))
     else:
@@ -289,26 +296,50 @@ def cmd_preview(args: argparse.Namespace) -> int:
 
 
 class _Bars:
-    """One progress line per vehicle on a terminal; silent when not on one or with --quiet."""
+    """Progress lines on stderr, one per row (a vehicle, or the planning job), redrawn in place.
 
-    def __init__(self, sysids: Sequence[int], enabled: bool) -> None:
-        self.rows = {s: "waiting" for s in sysids}
+    Silent when stderr is not a terminal or with --quiet; redraws at most every 0.1 s except
+    when a step completes.
+    """
+
+    def __init__(self, rows: Sequence[str], enabled: bool) -> None:
+        self.rows = {r: "waiting" for r in rows}
         self.enabled = enabled
-        self.drawn = False
+        self.drawn = 0
+        self.last = 0.0
 
-    def __call__(self, sysid: int, stage: str, done: int, total: int) -> None:
-        """Update vehicle `sysid`'s line."""
+    def __call__(self, row: str, stage: str, done: int, total: int) -> None:
+        """Show `done` of `total` units of `stage` on `row` (total 0: unknown)."""
         if not self.enabled:
             return
+        now = time.monotonic()
+        if now - self.last < 0.1 and done != total:
+            return
+        self.last = now
         width = 30
         fill = int(width * done / total) if total else (width if stage == "done" else 0)
-        self.rows[sysid] = f"[{'#' * fill}{'.' * (width - fill)}] {stage} {done}/{total}"
+        count = f" {done}/{total}" if total else ""
+        self.rows[row] = f"[{'#' * fill}{'.' * (width - fill)}] {stage}{count}"
+        self._draw()
+
+    def _draw(self) -> None:
         if self.drawn:
-            sys.stderr.write(f"\x1b[{len(self.rows)}F")
-        for s, row in self.rows.items():
-            sys.stderr.write(f"\x1b[2Kvehicle sysid {s:3d} {row}\n")
+            sys.stderr.write(f"\x1b[{self.drawn}F")
+        for r, line in self.rows.items():
+            sys.stderr.write(f"\x1b[2K{r} {line}\n")
         sys.stderr.flush()
-        self.drawn = True
+        self.drawn = len(self.rows)
+
+    def clear(self) -> None:
+        """Erase the lines drawn so far."""
+        if self.enabled and self.drawn:
+            sys.stderr.write(f"\x1b[{self.drawn}F\x1b[0J")
+            sys.stderr.flush()
+            self.drawn = 0
+
+
+def _vehicle_row(sysid: int) -> str:
+    return f"vehicle sysid {sysid:3d}"
 
 
 def cmd_upload(args: argparse.Namespace) -> int:
@@ -322,7 +353,7 @@ def cmd_upload(args: argparse.Namespace) -> int:
             raise InputError(f"--sysid '{text}': expected K=ID (vehicle k to sysid ID)")
         sysids[int(k)] = int(ident)
     plans, fences = load_plans(args.dir, sysids, args.sortie)
-    bars = _Bars(sorted(plans), sys.stderr.isatty() and not args.quiet)
+    bars = _Bars([_vehicle_row(s) for s in sorted(plans)], sys.stderr.isatty() and not args.quiet)
     results = upload_team(
         plans,
         args.connect,
@@ -331,7 +362,7 @@ def cmd_upload(args: argparse.Namespace) -> int:
         clear=args.clear,
         set_current=args.set_current,
         timeout_s=args.timeout,
-        progress=bars,
+        progress=lambda sysid, *state: bars(_vehicle_row(sysid), *state),
     )
     print(f"{'sysid':>5} {'items':>6} {'fence':>6} {'seconds':>8}  result")
     for r in results:
@@ -411,14 +442,58 @@ def _print_summary(info: dict, out: str) -> None:
         f"coverage {100 * info['coverage_fraction']:.2f} %, "
         f"planned in {info['runtime_s']:.2f} s"
     )
-    for v in info["vehicles"]:
-        files = ", ".join(s["plan"] for s in v["sorties"])
+    print()
+    print(_table(info))
+    if "makespan_m" in info:
+        fin, ini = info["split"], info["initial"]
         print(
-            f"vehicle {v['id']}: {v['transects']} transects, {v['turns']} turns, "
-            f"{v['path_length_m'] / 1000:.2f} km, {v['flight_time_s'] / 60:.1f} min, "
-            f"{v['photos']} photos, {v['items']} items -> {files}"
+            f"team: longest mission {info['makespan_m'] / 1000:.2f} km, "
+            f"balance {info['balance']:.3f} (longest / mean)"
+        )
+        print(
+            f"routes (launch to landing entry): longest {fin['makespan_m'] / 1000:.2f} km, "
+            f"balance {fin['balance']:.3f}; initial split {ini['makespan_m'] / 1000:.2f} km, "
+            f"{ini['balance']:.3f}"
         )
     print(f"written to {out}/")
+
+
+def _table(info: dict) -> str:
+    """The per-vehicle table of the plan's summary, and a total row for a team."""
+    head = ("vehicle", "transects", "turns", "km", "min", "photos", "items", "files")
+    rows = [
+        (
+            str(v["id"]),
+            str(v["transects"]),
+            str(v["turns"]),
+            f"{v['path_length_m'] / 1000:.2f}",
+            f"{v['flight_time_s'] / 60:.1f}",
+            str(v["photos"]),
+            str(v["items"]),
+            ", ".join(s["plan"] for s in v["sorties"]),
+        )
+        for v in info["vehicles"]
+    ]
+    if len(rows) > 1:
+        vs = info["vehicles"]
+        rows.append(
+            (
+                "total",
+                str(sum(v["transects"] for v in vs)),
+                str(sum(v["turns"] for v in vs)),
+                f"{sum(v['path_length_m'] for v in vs) / 1000:.2f}",
+                f"{sum(v['flight_time_s'] for v in vs) / 60:.1f}",
+                str(sum(v["photos"] for v in vs)),
+                str(sum(v["items"] for v in vs)),
+                "",
+            )
+        )
+    widths = [max(len(r[i]) for r in (head, *rows)) for i in range(len(head))]
+    lines = []
+    for r in (head, *rows):
+        cells = [c.rjust(w) for c, w in zip(r[:-1], widths, strict=False)] + [r[-1]]
+        lines.append("  ".join(cells).rstrip())
+    return "\n".join(lines)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -655,6 +730,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--photos-in-turns", action="store_true", help="keep the camera on in turns")
     p.add_argument("--json", action="store_true", help="also print summary.json on stdout")
     p.add_argument("--no-preview", action="store_true", help="do not draw preview.png")
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress line (none is drawn off a terminal)"
+    )
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser(
@@ -720,7 +798,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="seconds to wait for each vehicle's heartbeat",
     )
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress bars (none are drawn off a terminal)"
+    )
     p.set_defaults(func=cmd_upload)
 
     p = sub.add_parser(

@@ -24,6 +24,7 @@ from missions.preview import render_png
 from missions.vehicle import MissionSettings
 from planner.path import Pose
 from planner.plan import Coverage, PlanOptions, plan_coverage
+from planner.progress import report
 from planner.route import Route
 from planner.team import plan_team
 
@@ -137,18 +138,21 @@ def plan_job(
         cell_vehicles = list(range(1, vehicles + 1))
         team = {
             "chi": list(split.chi),
-            "figures": {
+            "final": {
                 "max_chi": split.max_chi,
                 "range_chi": split.range_chi,
                 "makespan_m": split.makespan_m,
                 "balance": split.balance,
+                "range_m": split.range_m,
             },
             "initial": dict(split.initial),
         }
     plans = []
     for k, ((launch, source), route) in enumerate(zip(resolved, routes, strict=True)):
+        report("missions", k, len(routes))
         sorties = build_sorties(route, job.frame, settings, launch, nofly=list(job.nofly) or None)
         plans.append(VehiclePlan(k + 1, launch, source, route, tuple(sorties)))
+    report("checks", 0, 1)
     check = check_missions(
         [s for v in plans for s in v.sorties],
         job.frame,
@@ -219,11 +223,15 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
     team = {}
     if plan.team:
         lengths = [v["path_length_m"] for v in vehicles]
+        final = plan.team["final"]
         team = {
-            "max_chi": round(plan.team["figures"]["max_chi"], 1),
-            "range_chi": round(plan.team["figures"]["range_chi"], 1),
+            "max_chi": round(final["max_chi"], 1),
+            "range_chi": round(final["range_chi"], 1),
             "makespan_m": round(max(lengths), 1),
             "balance": round(max(lengths) / (sum(lengths) / len(lengths)), 4),
+            # the split's own figures on the planner's routes (launch to landing entry), beside
+            # the initial split's on the same measure: the re-optimisation's effect
+            "split": {k: round(float(x), 4) for k, x in final.items()},
             "initial": {k: round(float(x), 4) for k, x in plan.team["initial"].items()},
         }
     return {
@@ -305,5 +313,6 @@ def write_outputs(
         (stage / "plan.kml").write_text(plan_kml(frame, **kw))
         (stage / "summary.json").write_text(json.dumps(info, indent=1) + "\n")
         if preview:
+            report("preview", 0, 1)
             render_png(stage)
     return info

@@ -25,6 +25,7 @@ from shapely.geometry.base import BaseGeometry
 
 from planner.altitude import altitude, ring_edges
 from planner.decompose import decompositions
+from planner.progress import report
 from planner.sweep import (
     DIRECTION_TOL,
     Lane,
@@ -94,7 +95,8 @@ def min_turn_layout(field: Polygon, spacing: float, keep_out: BaseGeometry | Non
     found: dict[tuple, tuple[Cost, tuple[Polygon, ...], tuple[float, ...]]] = {}
     # The decomposition first, then the other partitions, smaller (cheaper) ones first.
     order = [0] + sorted(range(1, len(decs)), key=lambda i: (len(decs[i].cells), i))
-    for i in order:
+    for done, i in enumerate(order):
+        report("decomposition", done, len(order))
         dec = decs[i]
         if budget.spent:
             break

@@ -37,6 +37,7 @@ import numpy as np
 
 from planner.errors import PlanningError
 from planner.path import Point, Pose, Segment
+from planner.progress import report
 from planner.route import Route, Transect
 from planner.tolerance import LENGTH_EPS
 
@@ -67,6 +68,7 @@ _FAST_TSP_MIN_S = 0.04
 _KICKS_PER_LANE = 10
 _MAX_KICKS = 6000
 _KICK_MAX_LANES = 30
+_REPORT_EVERY = 256  # kicks between progress reports
 # Rounds of (local search, orientation DP) before giving up on further gains.
 _POLISH_ROUNDS = 6
 
@@ -647,7 +649,9 @@ class _LocalSearch:
         rng = np.random.default_rng(0)  # fixed seed: the same tour every time
         starts = rng.integers(0, k - 1, kicks).tolist()
         lens = rng.integers(1, _KICK_MAX_LANES + 1, (kicks, 2)).tolist()
-        for i, (l1, l2) in zip(starts, lens, strict=True):
+        for n, (i, (l1, l2)) in enumerate(zip(starts, lens, strict=True)):
+            if n % _REPORT_EVERY == 0:
+                report("tour", n, kicks)
             l2 = min(l2, k - i - l1)
             if l2 < 1:
                 continue

@@ -130,3 +130,53 @@ def test_export_errors(tmp_path):
     r = run("export", tmp_path / "none.plan", "--to", "kml")
     assert r.returncode == 2 and r.stderr.count("\n") == 1
     assert not list(tmp_path.glob("*.kml"))
+
+
+def _plan_in_process(args, capsys, monkeypatch, tty):
+    from missions.cli import main
+
+    capsys.readouterr()
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: tty)
+    status = main(["plan", *map(str, args)])
+    return status, capsys.readouterr()
+
+
+def test_plan_progress_line_only_on_a_terminal_and_not_with_quiet(tmp_path, capsys, monkeypatch):
+    field = DATA / "thesis-spiral.geojson"
+    status, out = _plan_in_process([field, "-o", tmp_path / "a"], capsys, monkeypatch, True)
+    assert status == 0, out.err
+    assert "planning [" in out.err and "decomposition" in out.err and "tour" in out.err
+    assert out.err.endswith("\x1b[0J")  # erased before the summary is printed
+    assert "\x1b" not in out.out
+    for args, tty in (([], False), (["--quiet"], True)):
+        status, out = _plan_in_process(
+            [field, "-o", tmp_path / "b", *args], capsys, monkeypatch, tty
+        )
+        assert status == 0 and out.err == "", out.err
+
+
+def test_plan_prints_a_table_per_vehicle_and_team_figures(tmp_path):
+    r = run("plan", DATA / "farm-60ha-convex.geojson", "-o", tmp_path, "--vehicles", "2")
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    head = next(
+        i for i, ln in enumerate(lines) if ln.split()[:3] == ["vehicle", "transects", "turns"]
+    )
+    assert lines[head].split() == [
+        "vehicle",
+        "transects",
+        "turns",
+        "km",
+        "min",
+        "photos",
+        "items",
+        "files",
+    ]
+    rows = [ln.split() for ln in lines[head + 1 : head + 4]]
+    assert [r[0] for r in rows] == ["1", "2", "total"]
+    info = json.loads((tmp_path / "summary.json").read_text())
+    for row, v in zip(rows, info["vehicles"], strict=False):
+        assert int(row[1]) == v["transects"] and int(row[6]) == v["items"] and row[7] == v["plan"]
+    assert int(rows[2][1]) == sum(v["transects"] for v in info["vehicles"])
+    assert f"balance {info['balance']:.3f}" in r.stdout
+    assert info["split"]["makespan_m"] <= info["initial"]["makespan_m"] + 1e-6
