@@ -73,6 +73,7 @@ from missions.item import (
     MissionItem,
 )
 from missions.vehicle import MissionSettings
+from planner.detour import NoFlyMap, safe_transition
 from planner.dubins import dubins_path
 from planner.path import Point, Pose, Segment, sample_path
 from planner.route import Route
@@ -249,13 +250,6 @@ class _Builder:
         """Shortest radius-R path q0 -> q1, routed around no-fly zones if it would enter one."""
         path = tuple(dubins_path(q0, q1, self.radius))
         if self.zones is not None and _enters(sample_path(path, _NOFLY_SAMPLE_M), self.zones):
-            try:
-                from planner.detour import NoFlyMap, safe_transition
-            except ImportError as exc:  # pragma: no cover - depends on the planner's progress
-                raise MissionError(
-                    f"the transit from ({q0[0]:.1f}, {q0[1]:.1f}) to ({q1[0]:.1f}, {q1[1]:.1f}) "
-                    "enters a no-fly zone and no detour planner is available"
-                ) from exc
             if self._detour_map is None:
                 self._detour_map = NoFlyMap(self.nofly_polygons, self.radius)
             path = tuple(safe_transition(q0, q1, self.radius, self._detour_map))

@@ -357,6 +357,19 @@ def _flight_label(vid: Any) -> str:
     return f"vehicle {vid}: imaging legs"
 
 
+def _launch_groups(launches: Sequence[Launch], near: float) -> list[list[Launch]]:
+    """Launch points in groups of neighbours closer than `near`: one label per group."""
+    groups: list[list[Launch]] = []
+    for q in launches:
+        for g in groups:
+            if any(math.hypot(q.x - o.x, q.y - o.y) < near for o in g):
+                g.append(q)
+                break
+        else:
+            groups.append([q])
+    return groups
+
+
 def _climbs(scene: Scene) -> list[tuple[Any, LineString, Launch]]:
     """(vehicle id, path, launch) for each path that starts away from its vehicle's launch."""
     out = []
@@ -584,9 +597,11 @@ def render_png(out_dir: Path, path: Path | None = None) -> Path:
                     )
                 )
             ax.plot(q.x, q.y, marker="o", ms=13, mfc=col, mec="black", mew=1.8, zorder=14)
-            label = f"launch {q.id}" if q.id else "launch"
+        for group in _launch_groups(scene.launches, 0.05 * extent):
+            ids = [q.id for q in group if q.id]
+            q = group[0]
             ax.annotate(
-                label,
+                "launch " + ", ".join(ids) if ids else "launch",
                 (q.x, q.y),
                 xytext=(9, -16),
                 textcoords="offset points",
