@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 import time
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from geo.errors import InputError
 from geo.frame import LocalFrame
@@ -499,6 +500,12 @@ def _table(info: dict) -> str:
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (usage stays in --help)."""
 
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # Values starting with '-' and a digit are values, not options: a southern latitude
+        # (--launch -34.62,146.05,90) or a negative number. No option of ours looks like that.
+        self._negative_number_matcher = re.compile(r"^-\.?\d")
+
     def error(self, message: str) -> NoReturn:
         """Print the error on one line and exit with status 2."""
         self.exit(2, f"swathwing: error: {message} (see {self.prog} --help)\n")
@@ -512,6 +519,15 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
         if action.default in (None, False, []) or "default" in text or "(" in text:
             return text
         return super()._get_help_string(action) or text
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        if text.startswith("examples:"):  # one command per line, as typed
+            return "".join(indent + line for line in text.splitlines(keepends=True))
+        return super()._fill_text(text, width, indent)
+
+
+def _examples(*lines: str) -> str:
+    return "examples:\n" + "".join(f"  swathwing {ln}\n" for ln in lines)
 
 
 def _number(text: str, *, strict: bool) -> float:
@@ -561,6 +577,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Read field files (GeoJSON, KML, QGroundControl .plan, WKT), validate them "
         "and print per field its area, perimeter, vertices, holes, the no-fly zones and launch "
         "points found, and the local frame's centre.",
+        epilog=_examples(
+            "inspect examples/farm-u-pond.geojson",
+            "inspect field.kml survey.plan --spacing 40 --json",
+        ),
+        formatter_class=_Help,
     )
     p.add_argument("files", nargs="+", metavar="FILE", help=".geojson/.json, .kml, .plan or .wkt")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
@@ -577,6 +598,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="plan survey missions and write .plan, .waypoints, GeoJSON, KML and summary.json",
         description="Plan minimum-turn coverage of the fields and write one PX4 fixed-wing "
         "mission per vehicle (split into sorties when over --max-items).",
+        epilog=_examples(
+            "plan examples/farm-u-pond.geojson -o out",
+            "plan field.geojson -o out --spacing 50 --turn-radius 45 --altitude 120",
+            "plan field.kml -o out --camera sony-a6000-16mm --gsd 3 --vehicle survey-wing",
+            "plan field.geojson -o out --profile fleet.toml --vehicle mapper-2m --camera rx100-vii",
+            "plan examples/riverina-team.geojson -o out-team --vehicles 3",
+            "plan field.geojson -o out --launch -34.62,146.05,90 --end rtl --max-items 1000",
+        ),
         formatter_class=_Help,
     )
     p.add_argument("files", nargs="+", metavar="FILE", help=".geojson/.json, .kml, .plan or .wkt")
@@ -742,6 +771,7 @@ def build_parser() -> argparse.ArgumentParser:
         "DIR/preview.png: field, holes, no-fly zones, cells by vehicle, lanes, turns, launch "
         "points, scale bar, north arrow and per-vehicle figures. --html also writes "
         "DIR/preview.html, a self-contained page (pan, zoom, layer toggles) that opens offline.",
+        epilog=_examples("preview out", "preview out-team --html -o team.png"),
         formatter_class=_Help,
     )
     p.add_argument("dir", metavar="DIR", help="output directory of swathwing plan")
@@ -757,6 +787,13 @@ def build_parser() -> argparse.ArgumentParser:
         "read every mission back and compare it item by item. Exit status 0 only if every "
         "vehicle's mission is verified. PX4 SITL multi-vehicle: instance i has sysid i+1 and "
         "its API link on udpin:127.0.0.1:14540+i. A telemetry radio: /dev/ttyUSB0,57600.",
+        epilog=_examples(
+            "upload out --connect udpin:127.0.0.1:14540",
+            "upload out-team --connect udpin:127.0.0.1:14540 --connect udpin:127.0.0.1:14541 "
+            "--fence",
+            "upload out --connect /dev/ttyUSB0,57600 --sysid 1=7 --clear --set-current",
+            "upload out --connect tcp:127.0.0.1:5760 --via mavsdk --sortie 2",
+        ),
         formatter_class=_Help,
     )
     p.add_argument("dir", metavar="DIR", help="output directory of swathwing plan")
@@ -808,6 +845,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="convert a .plan or .waypoints mission to another format",
         description="Convert a mission: QGroundControl .plan <-> Mission Planner .waypoints, or "
         "draw it as GeoJSON / KML (flight path and imaging legs).",
+        epilog=_examples(
+            "export out/vehicle-1.plan --to waypoints",
+            "export mission.waypoints --to plan -o mission.plan",
+            "export out/vehicle-1.plan --to kml -o vehicle-1.kml",
+        ),
         formatter_class=_Help,
     )
     p.add_argument("file", metavar="FILE", help="a .plan or .waypoints mission")

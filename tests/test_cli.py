@@ -180,3 +180,20 @@ def test_plan_prints_a_table_per_vehicle_and_team_figures(tmp_path):
     assert int(rows[2][1]) == sum(v["transects"] for v in info["vehicles"])
     assert f"balance {info['balance']:.3f}" in r.stdout
     assert info["split"]["makespan_m"] <= info["initial"]["makespan_m"] + 1e-6
+
+
+def test_every_subcommand_help_has_examples_that_parse():
+    import argparse
+    import shlex
+
+    from missions.cli import build_parser
+
+    ap = build_parser()
+    (subs,) = [a for a in ap._actions if isinstance(a, argparse._SubParsersAction)]
+    for name, sub in subs.choices.items():
+        lines = [ln.strip() for ln in sub.format_help().split("examples:\n")[1].splitlines()]
+        examples = [ln for ln in lines if ln.startswith("swathwing ")]
+        assert examples, name
+        for ln in examples:
+            args = ap.parse_args(shlex.split(ln)[1:])  # argparse exits on a bad example
+            assert args.command == name
