@@ -1,42 +1,153 @@
 """Planner benchmark: ours (min-turn) against the single-direction baseline on every bench field.
 
-    .venv/bin/python tests/bench/bench_planner.py [FIELDS_DIR] [--json OUT.json]
+    .venv/bin/python tests/bench/bench_planner.py [FIELDS_DIR] [--json OUT.json] [--convex-only]
 
 Prints per field: transects (lanes as flown), path length, coverage, MSA, runtime, for both
 strategies, the ratio ours / baseline, and for AC300 / VM25 fields our MSA against Agarwal &
 Akella's published final decompositions (anchors.csv beside the fields).
+
+Then issue #3's bar "path length on convex fields within 1.25x of (area / d + the Dubins lower
+bound of the turns)", on the convex fields: the bench fields whose field polygon is convex (its
+convex hull's area equals its area to CONVEX_TOL relative), without holes and without no-fly
+zones, examples/farm-convex.geojson (skipped when byte-identical to a bench field) and the
+synthetic convex fields of `synthetic_fields`. For each, from our (min-turn) route:
+
+- path length: `Route.total_length` as the planner reports it: the transects, every transition
+  (Dubins paths between lanes) and every lane's lead-in and run-out straight (PlanOptions
+  defaults, 30 m each), *including* the transit from the start pose (100 m south-west of the
+  field's bounding box, heading east, as in the table above) to the first lane's lead-in. The
+  route has no end pose, so there is no transit back. The bound has no launch term, so the
+  ratio without that first transit is reported too ("ratio-tr").
+- lower bound: area / d (imaging length needed to sweep the area at spacing d) + (transects - 1)
+  x U(d, R), U the shortest radius-R Dubins path from (0, 0, heading 0) to (0, d, heading pi):
+  one reversal onto the next lane, computed with planner.dubins. U = pi R + d - 2R for d >= 2R;
+  for d < 2R the turn needs a wider loop and U is much longer (225 m at d = 50, R = 40). It is a
+  lower bound per turn only for adjacent lanes: for d < 2R a tour that skips lanes (flies lane
+  i, then i + 2 or i + 3) pays less per turn than U, which the planner's tour does.
+- PASS if the largest ratio (with the transit) is <= PATH_BAR.
+
+The breakdown columns say where the excess goes: img = imaging length / (area / d) (a whole
+number of lanes; lanes run the full projection of their strip, so past slanted edges), ends = lead-ins + run-outs (km,
+60 m per lane: a flyability requirement), turn = mean transition between transects / U, skip =
+transitions that do not join neighbouring lanes (lanes ranked by their offset across the lane
+direction). An excess of the transitions over U comes from lane ends staggered along the lanes
+(slanted edges) and from lanes closer than d (a cell's lanes tile its width evenly, spacing at
+most d, so d' < 2R can force loop turns where d >= 2R would not).
+
+In --json, convex fields' rows carry "path_bound" with these figures; the example and the
+synthetic fields are appended as rows like the bench ones (both strategies), the synthetic ones
+with "synthetic": true. --convex-only runs the convex fields alone (both tables).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import json
+import math
 import statistics
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
+from shapely.affinity import rotate
+from shapely.geometry import LineString, Polygon
+from shapely.geometry.polygon import orient
+
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from geo.read import load  # noqa: E402
+from planner.dubins import dubins_pair_lengths  # noqa: E402
+from planner.path import path_length  # noqa: E402
 from planner.plan import PlanOptions, plan_coverage  # noqa: E402
+from planner.route import Route  # noqa: E402
 
 DEFAULT_FIELDS = ROOT.parent / "shared" / "bench" / "fields"
+EXAMPLE_CONVEX = ROOT / "examples" / "farm-convex.geojson"
+PATH_BAR = 1.25  # issue #3: path length on convex fields within this factor of the bound
+CONVEX_TOL = 1e-6  # relative: convex hull area == area
+
+
+def is_convex(fields: list[Polygon], nofly: tuple | list) -> bool:
+    """One field, convex (hull area equals area), no holes, no no-fly zones."""
+    if len(fields) != 1 or nofly:
+        return False
+    f = fields[0]
+    return not f.interiors and abs(f.convex_hull.area - f.area) <= CONVEX_TOL * f.area
+
+
+def uturn_length(spacing: float, radius: float) -> float:
+    """Shortest Dubins path (0, 0, heading 0) -> (0, spacing, heading pi): onto the next lane."""
+    q0 = np.array([[0.0, 0.0, 0.0]])
+    q1 = np.array([[0.0, spacing, math.pi]])
+    return float(dubins_pair_lengths(q0, q1, radius)[0])
+
+
+def path_bound(field: Polygon, opts: PlanOptions, route: Route) -> dict:
+    """Route length against area / d + turns x U(d, R), with where the excess goes."""
+    d, r = opts.spacing, opts.turn_radius
+    ts = route.transects
+    n = len(ts)
+    turns = max(0, n - 1)
+    u = uturn_length(d, r)
+    bound = field.area / d + turns * u
+    length = route.total_length
+    transit = path_length(route.transitions[0])
+    between = sum(path_length(p) for p in route.transitions[1:n])
+    # Lanes ranked by their offset across the first one (to 1 cm: collinear pieces share a
+    # rank); a transition between ranks that differ by more than one skips lanes.
+    skips = 0
+    if n > 1:
+        h = ts[0].heading
+        normal = np.array([-math.sin(h), math.cos(h)])
+        off = np.round([float(np.dot(np.add(t.entry, t.exit) / 2, normal)) for t in ts], 2)
+        rank = np.searchsorted(np.unique(off), off)
+        skips = int(np.count_nonzero(np.abs(np.diff(rank)) != 1))
+    return {
+        "area_m2": round(field.area, 1),
+        "spacing_m": d,
+        "radius_m": r,
+        "transects": n,
+        "turns": turns,
+        "uturn_m": round(u, 2),
+        "length_m": round(length, 1),
+        "transit_m": round(transit, 1),
+        "bound_m": round(bound, 1),
+        "ratio": round(length / bound, 4),
+        "ratio_no_transit": round((length - transit) / bound, 4),
+        "imaging_m": round(route.imaging_length, 1),
+        "imaging_over_area_d": round(route.imaging_length / (field.area / d), 4),
+        # imaging flown outside the field: lanes run their strip's full projection
+        "past_edges_m": round(
+            route.imaging_length
+            - sum(LineString([t.entry, t.exit]).intersection(field).length for t in ts),
+            1,
+        ),
+        "lead_run_m": round(n * (route.lead_in + route.run_out), 1),
+        "turns_m": round(between, 1),
+        "turn_over_uturn": round(between / (turns * u), 4) if turns else None,
+        "skips": skips,
+    }
 
 
 def run_field(path: Path) -> dict:
     """Both strategies on one field, from the field's south-west corner."""
     job = load([path])
-    props = job.field_properties[0]
-    minx, miny = job.fields[0].bounds[:2]
+    return run_job(path.stem, list(job.fields), job.nofly, job.field_properties[0])
+
+
+def run_job(name: str, fields: list[Polygon], nofly: tuple | list, props: dict) -> dict:
+    """Both strategies on fields, from 100 m south-west of the first one's bounding box."""
+    minx, miny = fields[0].bounds[:2]
     start = (minx - 100.0, miny - 100.0, 0.0)
-    row: dict = {"field": path.stem}
+    row: dict = {"field": name}
     for strategy in ("min-turn", "boustrophedon"):
         opts = PlanOptions(props["lane_spacing_m"], props["turn_radius_m"], strategy=strategy)
         t0 = time.perf_counter()
-        cover, route = plan_coverage(job.fields, start, opts, nofly=job.nofly)
+        cover, route = plan_coverage(fields, start, opts, nofly=nofly)
         m = route.metrics
         row[strategy] = {
             "transects": len(route.transects),
@@ -47,8 +158,80 @@ def run_field(path: Path) -> dict:
             "over_holes_m": round(m["lane_length_over_holes_m"], 3),
             "runtime_s": round(time.perf_counter() - t0, 3),
         }
+        if strategy == "min-turn" and is_convex(fields, nofly):
+            row["path_bound"] = path_bound(fields[0], opts, route)
     row["ratio"] = row["min-turn"]["transects"] / row["boustrophedon"]["transects"]
     return row
+
+
+def synthetic_fields() -> list[tuple[str, Polygon, float, float]]:
+    """Deterministic convex fields (name, polygon, spacing d, radius R), 20-300 ha.
+
+    Rectangles of aspect 1-6 at several orientations, two regular hexagons and a scalene
+    triangle; d >= 2R (the turn is a half circle and a straight) and d < 2R (a wider loop).
+    """
+
+    def rect(w: float, h: float, deg: float) -> Polygon:
+        return rotate(Polygon([(0, 0), (w, 0), (w, h), (0, h)]), deg, origin=(0, 0))
+
+    def hexagon(area: float, deg: float) -> Polygon:
+        side = math.sqrt(2 * area / (3 * math.sqrt(3)))
+        a = [math.radians(deg + 60 * k) for k in range(6)]
+        return Polygon([(side * math.cos(t), side * math.sin(t)) for t in a])
+
+    out = [
+        ("syn-rect-1x1-0deg-25ha", rect(500, 500, 0), 40.0, 30.0),
+        ("syn-rect-2x1-30deg-98ha", rect(1400, 700, 30), 60.0, 30.0),
+        ("syn-rect-3x1-135deg-20ha", rect(780, 260, 135), 40.0, 50.0),
+        ("syn-rect-4x1-63deg-196ha", rect(2800, 700, 63), 50.0, 45.0),
+        ("syn-rect-6x1-90deg-294ha", rect(4200, 700, 90), 60.0, 60.0),
+        ("syn-rect-1.5x1-17deg-294ha", rect(2100, 1400, 17), 60.0, 28.0),
+        ("syn-hexagon-150ha-10deg", hexagon(1.5e6, 10), 50.0, 40.0),
+        ("syn-hexagon-40ha-0deg", hexagon(4e5, 0), 60.0, 28.0),
+        ("syn-triangle-77ha", Polygon([(0, 0), (1400, 0), (450, 1100)]), 45.0, 35.0),
+    ]
+    return [(name, orient(poly, 1.0), d, r) for name, poly, d, r in out]
+
+
+def print_path_bound(rows: list[dict]) -> None:
+    """The issue #3 table over the rows that carry path_bound figures, and the verdict."""
+    sel = [r for r in rows if "path_bound" in r]
+    print()
+    print(
+        f"path length / (area/d + turns x U(d,R)) on convex fields (issue #3, bar {PATH_BAR}); "
+        "length incl. the start transit, ratio-tr without it"
+    )
+    print(
+        f"{'field':34} {'ha':>6} {'d':>4} {'R':>4} {'lanes':>5} {'turns':>5} {'U m':>6} "
+        f"{'len km':>7} {'bnd km':>7} {'ratio':>6} {'rat-tr':>6} {'img':>6} {'ends km':>7} "
+        f"{'turn':>6} {'skip':>4}"
+    )
+    for r in sel:
+        p = r["path_bound"]
+        turn = f"{p['turn_over_uturn']:6.3f}" if p["turn_over_uturn"] is not None else f"{'':>6}"
+        print(
+            f"{r['field']:34} {p['area_m2'] / 1e4:6.1f} {p['spacing_m']:4.0f} "
+            f"{p['radius_m']:4.0f} {p['transects']:5d} {p['turns']:5d} {p['uturn_m']:6.1f} "
+            f"{p['length_m'] / 1000:7.2f} {p['bound_m'] / 1000:7.2f} {p['ratio']:6.3f} "
+            f"{p['ratio_no_transit']:6.3f} {p['imaging_over_area_d']:6.3f} "
+            f"{p['lead_run_m'] / 1000:7.2f} {turn} {p['skips']:4d}"
+        )
+    if not sel:
+        print("no convex field")
+        return
+    ratios = [r["path_bound"]["ratio"] for r in sel]
+    no_tr = [r["path_bound"]["ratio_no_transit"] for r in sel]
+    print(
+        f"path/bound over {len(sel)} convex fields: max {max(ratios):.3f}, mean "
+        f"{statistics.mean(ratios):.3f}; without the start transit: max {max(no_tr):.3f}, "
+        f"mean {statistics.mean(no_tr):.3f}"
+    )
+    verdict = "PASS" if max(ratios) <= PATH_BAR else "FAIL"
+    verdict_tr = "PASS" if max(no_tr) <= PATH_BAR else "FAIL"
+    print(
+        f"{verdict}: path length within {PATH_BAR}x of the bound on every convex field "
+        f"(without the start transit: {verdict_tr})"
+    )
 
 
 def main() -> int:
@@ -56,6 +239,9 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("fields", nargs="?", default=str(DEFAULT_FIELDS))
     ap.add_argument("--json", help="also write the rows to this file")
+    ap.add_argument(
+        "--convex-only", action="store_true", help="only the convex fields (issue #3's bar)"
+    )
     args = ap.parse_args()
     folder = Path(args.fields)
     anchors = {}
@@ -63,7 +249,10 @@ def main() -> int:
     if anchor_file.exists():
         for r in csv.DictReader(anchor_file.open()):
             anchors[r["field"]] = float(r["msa_final_units"]) * float(r["metres_per_unit"])
-    rows = [run_field(p) for p in sorted(folder.glob("*.geojson"))]
+    paths = sorted(folder.glob("*.geojson"))
+    if args.convex_only:
+        paths = [p for p in paths if is_convex(list((job := load([p])).fields), job.nofly)]
+    rows = [run_field(p) for p in paths]
     head = (
         f"{'field':34} {'ours':>5} {'base':>5} {'ratio':>6} {'cov':>7} {'bcov':>7} "
         f"{'len km':>7} {'blen km':>7} {'cells':>5} {'t s':>6} {'bt s':>6} {'msa/AA':>7}"
@@ -95,8 +284,22 @@ def main() -> int:
     if msa:
         print(f"MSA ours / Agarwal-Akella final, mean over {len(msa)}: {statistics.mean(msa):.3f}")
     print(f"max runtime ours: {max(r['min-turn']['runtime_s'] for r in rows):.2f} s")
+
+    # issue #3: the convex bench fields, the example (unless a copy of one) and synthetic ones
+    extra: list[dict] = []
+    seen = {hashlib.sha256(p.read_bytes()).digest() for p in paths}
+    if EXAMPLE_CONVEX.exists() and hashlib.sha256(EXAMPLE_CONVEX.read_bytes()).digest() not in seen:
+        extra.append(run_field(EXAMPLE_CONVEX))
+        extra[-1]["field"] = "examples/" + EXAMPLE_CONVEX.stem
+    for name, poly, d, r in synthetic_fields():
+        props = {"lane_spacing_m": d, "turn_radius_m": r}
+        extra.append(run_job(name, [poly], (), props))
+        extra[-1]["synthetic"] = True
+    for r in extra:
+        r["msa_vs_anchor"] = None
+    print_path_bound(rows + extra)
     if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=1))
+        Path(args.json).write_text(json.dumps(rows + extra, indent=1))
     return 0
 
 
