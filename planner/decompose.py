@@ -23,9 +23,12 @@ else, which keeps the union simply connected.
 from __future__ import annotations
 
 import math
+import os
+import sys
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -289,7 +292,24 @@ def _environment(xy: np.ndarray) -> vis.Environment | None:
     # seen, and visilibity's simplicity test rejects them.
     xy = xy[_turns(xy) != 0]
     env = vis.Environment([vis.Polygon([vis.Point(float(x), float(y)) for x, y in xy])])
-    return env if env.is_valid(EPS) else None
+    with _stderr_silenced():  # a rejected ring is no error of the user's: ours to handle
+        valid = env.is_valid(EPS)
+    return env if valid else None
+
+
+@contextmanager
+def _stderr_silenced() -> Iterator[None]:
+    """File descriptor 2 to /dev/null: visilibity's C++ prints why it rejects a ring there."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
 
 
 def _cut_space(

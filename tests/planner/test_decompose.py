@@ -272,3 +272,13 @@ def test_random_orthogonal_polygons_partition(
     dec = decompose(poly)
     assert_partition(poly, dec)
     assert_costs(poly, dec)
+
+
+def test_a_ring_visilibity_rejects_is_none_and_prints_nothing(capfd) -> None:
+    from planner.decompose import _environment
+
+    bow_tie = np.array([[0.0, 0.0], [10.0, 10.0], [10.0, 0.0], [0.0, 10.0]])
+    assert _environment(bow_tie) is None
+    assert _environment(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]))
+    out = capfd.readouterr()
+    assert out.out == "" and out.err == ""
