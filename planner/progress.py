@@ -32,3 +32,14 @@ def reporting(listener: Progress) -> Iterator[None]:
         yield
     finally:
         _listener.reset(token)
+
+
+@contextmanager
+def within(step: str) -> Iterator[None]:
+    """Reports made inside this block show as parts of `step` ("step: part")."""
+    outer = _listener.get()
+    if outer is None:
+        yield
+        return
+    with reporting(lambda part, done, total: outer(f"{step}: {part}", done, total)):
+        yield

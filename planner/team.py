@@ -29,10 +29,13 @@ Beyond the thesis:
 - χ is an estimate (real routes differ by some 10 %, mostly by their turns). `refine_by_routes`
   plans the cells with the single-vehicle planner and re-optimises on a route model fitted to
   those routes (lane pieces x overhead per lane + transit, as `_RouteModel`), then moves the cut
-  between the longest route's cell and a neighbour, trying a few candidate cuts with real routes.
-  A new split is kept only if its longest real route is shorter (and, for gains under 1 %, the
-  routes no less even). `plan_team` keeps the best split it planned: never worse than the
-  initial one.
+  between the longest route's cell and a neighbour, trying a few candidate cuts with real routes
+  (chords, and lane-share cuts: along the lane grid with a step across one strip, so that two
+  cells share that strip's lanes end to end where whole bands cannot balance them). A new split
+  is kept only if its longest real route is shorter (and, for gains under 1 %, the routes no less
+  even). Balancing moves then re-cut short routes' cells with longer neighbours the same way,
+  kept if the lengths grow more even with no route longer than the longest and the range no
+  wider. `plan_team` keeps the best split it planned: never worse than the initial one.
 
 Cells are single Polygons, exterior counter-clockwise. A cell may enclose holes of the field or be
 notched by holes that a cut passed through. Everything is deterministic: searches are seeded by
@@ -59,6 +62,7 @@ from planner.altitude import edges_min_altitude, min_altitude, ring_edges
 from planner.errors import PlanningError
 from planner.path import Pose, path_length
 from planner.plan import PlanOptions, plan_coverage
+from planner.progress import within
 from planner.route import Route
 from planner.tolerance import ANGLE_EPS, AREA_EPS, EPS, LENGTH_EPS
 
@@ -106,6 +110,10 @@ _REFINE_ROUNDS = 2
 # many new routes planned for it in all (a count, not a time: the result stays deterministic).
 _POLISH_TRIES = 2
 _POLISH_PLANS = 8
+# Then balancing moves narrowing the range of route lengths: at most this many new routes.
+_EVEN_PLANS = 6
+# Positions sampled along the lanes for the step of a lane-share cut.
+_SHARE_SAMPLES = 16
 # Candidate cuts leaving areas within this fraction of the pair's to cell i are one candidate.
 _DISTINCT = 2e-3
 # A shorter longest route by less than this fraction is within the tour heuristic's own noise:
@@ -952,6 +960,111 @@ class _Team:
                 break
         return out
 
+    def recuts(self, i: int, j: int, m: int) -> list[tuple[Polygon, Polygon]]:
+        """The m best distinct re-cuts of cells i and j and their best lane-share cut, leaving
+        out those that keep (nearly) the current cut."""
+        total = self.cells[i].area + self.cells[j].area
+        return [
+            (ci, cj)
+            for ci, cj in self.candidates(i, j, m) + self.shares(i, j, 1)
+            if abs(ci.area - self.cells[i].area) >= _DISTINCT * total
+        ]
+
+    def shares(self, i: int, j: int, m: int) -> list[tuple[Polygon, Polygon]]:
+        """The m best distinct lane-share cuts of cells i and j by the objective (pieces for i, j).
+
+        A lane-share cut runs along a line of the lane grid (flush with the union's extreme, as
+        the sweep places lanes), steps across one strip and goes on along the next grid line: the
+        two cells share that strip's lanes end to end, where whole bands cannot balance them.
+        The strip is where the costs of the two bands either side cross over.
+        """
+        merged = self._union(i, j)
+        theta = getattr(self.objective, "theta", None)
+        spacing = 2.0 * self.objective.r
+        if merged is None or theta is None:
+            return []
+        union = merged[0]
+        obj = self.objective
+        normal = np.array([math.cos(theta), math.sin(theta)])
+        along = np.array([-normal[1], normal[0]])
+        xy = np.asarray(union.exterior.coords, dtype=float)[:, :2]
+        proj, run = xy @ normal, xy @ along
+        lo, hi = float(proj.min()), float(proj.max())
+        a_lo, a_hi = float(run.min()), float(run.max())
+        reach = float(np.abs(xy).max()) * 4.0 + 1.0
+        lines = lo + spacing * np.arange(1, math.ceil((hi - lo) / spacing - 1e-9))
+        if len(lines) < 1:
+            return []
+        shapely.prepare(union)
+
+        def split(region: np.ndarray) -> tuple[Polygon, Polygon] | None:
+            """union within the staircase region (a, b frame) and the rest; None unless whole."""
+            inner = Polygon(region[:, :1] * along + region[:, 1:] * normal)
+            box = np.array([(-reach, -reach), (reach, -reach), (reach, reach), (-reach, reach)])
+            outer = Polygon(box[:, :1] * along + box[:, 1:] * normal, [inner.exterior.coords])
+            pieces = []
+            for g in (union.intersection(inner), union.intersection(outer)):
+                parts = [q for q in shapely.get_parts(g) if q.area > AREA_EPS]
+                if len(parts) != 1 or not isinstance(parts[0], Polygon):
+                    return None
+                piece = _clean(orient(parts[0], 1.0))
+                if piece is None:
+                    return None
+                pieces.append(piece)
+            return pieces[0], pieces[1]
+
+        def stair(t0: float, t1: float, x: float, left: bool) -> np.ndarray:
+            """The region below grid line t0 and, in the strip up to t1, left (right) of x."""
+            if left:
+                pts = [(-reach, -reach), (reach, -reach), (reach, t0), (x, t0), (x, t1)]
+                return np.array([*pts, (-reach, t1)])
+            pts = [(-reach, -reach), (reach, -reach), (reach, t1), (x, t1), (x, t0)]
+            return np.array([*pts, (-reach, t0)])
+
+        def costs(pieces: tuple[Polygon, Polygon]) -> list[tuple[float, float, Polygon, Polygon]]:
+            """(cost for i, cost for j, cell i, cell j) with the lower piece going to i, to j."""
+            p0, p1 = pieces
+            s0, s1 = obj.shape(p0), obj.shape(p1)
+            return [
+                (obj.cost(i, p0, s0), obj.cost(j, p1, s1), p0, p1),
+                (obj.cost(i, p1, s1), obj.cost(j, p0, s0), p1, p0),
+            ]
+
+        # differences (cost i - cost j) of the whole-band cuts, for either side going to i
+        bands = []
+        for t in lines.tolist():
+            pieces = split(stair(t, t, 0.0, True))
+            bands.append(None if pieces is None else [c[0] - c[1] for c in costs(pieces)])
+        found = []
+        samples = min(self.k, _SHARE_SAMPLES)
+        for k in range(-1, len(lines)):
+            t0 = lo if k < 0 else float(lines[k])
+            t1 = hi if k + 1 >= len(lines) else float(lines[k + 1])
+            # the band cuts either side of the strip, an empty or whole piece at the extremes
+            d0 = bands[k] if k >= 0 else [-math.inf, math.inf]
+            d1 = bands[k + 1] if k + 1 < len(lines) else [math.inf, -math.inf]
+            if d0 is None or d1 is None:
+                continue
+            for side in (0, 1):
+                if d0[side] * d1[side] > 0.0:
+                    continue  # the costs do not cross over in this strip
+                for x in (a_lo + (np.arange(samples) + 0.5) / samples * (a_hi - a_lo)).tolist():
+                    for left in (True, False):
+                        pieces = split(stair(t0, t1, x, left))
+                        if pieces is None:
+                            continue
+                        cost_i, cost_j, ci, cj = costs(pieces)[side]
+                        found.append((max(cost_i, cost_j), cost_i + cost_j, ci, cj))
+        found.sort(key=lambda g: g[:2])
+        total = self.cells[i].area + self.cells[j].area
+        out: list[tuple[Polygon, Polygon]] = []
+        for _, _, ci, cj in found:
+            if all(abs(ci.area - c.area) >= _DISTINCT * total for c, _ in out):
+                out.append((ci, cj))
+            if len(out) == m:
+                break
+        return out
+
     def _best_cut(
         self, i: int, j: int, collect: list | None = None
     ) -> tuple[Polygon, Polygon, float, float] | None:
@@ -1365,14 +1478,15 @@ class _Routes:
         if key in self._cache:
             return self._cache[key], False
         try:
-            _, route = plan_coverage(
-                [cell],
-                self.starts[i],
-                self.options,
-                nofly=self.nofly,
-                end=self.ends[i],
-                holes=self.holes,
-            )
+            with within(f"team: cell route {self.planned + 1}"):
+                _, route = plan_coverage(
+                    [cell],
+                    self.starts[i],
+                    self.options,
+                    nofly=self.nofly,
+                    end=self.ends[i],
+                    holes=self.holes,
+                )
         except (PlanningError, shapely.errors.GEOSException, ValueError) as err:
             # A candidate cell the planner cannot fly is a rejected candidate (the caller
             # reports a failure on cells it cannot do without).
@@ -1432,7 +1546,8 @@ def _refine(
         if all(a.equals_exact(b, 0.0) for a, b in zip(candidate, cells, strict=True)):
             break
         cells = best[0]
-    return _polish(area, best, planner, model, k_samples, deadline)
+    best = _polish(area, best, planner, model, k_samples, deadline)
+    return _even(area, best, planner, model, k_samples, deadline)
 
 
 def _polish(
@@ -1463,7 +1578,7 @@ def _polish(
         improved = False
         for j in sorted(team.neighbours(i), key=lambda v: (lengths[v], v)):
             top = None
-            for ci, cj in team.candidates(i, j, tries):
+            for ci, cj in team.recuts(i, j, tries):
                 pair = []
                 for v, cell in ((i, ci), (j, cj)):
                     route, new = planner.route(v, cell)
@@ -1491,6 +1606,74 @@ def _polish(
     return cells, routes
 
 
+def _spread(routes: Sequence[Route]) -> tuple[float, float]:
+    """(range, standard deviation) of the route lengths."""
+    lengths = [r.total_length for r in routes]
+    return max(lengths) - min(lengths), float(np.std(lengths))
+
+
+def _even(
+    area: Polygon,
+    best: tuple[tuple[Polygon, ...], tuple[Route, ...]],
+    planner: _Routes,
+    model: _RouteModel,
+    k_samples: int,
+    deadline: float | None,
+    tries: int = _POLISH_TRIES,
+    plans: int = _EVEN_PLANS,
+) -> tuple[tuple[Polygon, ...], tuple[Route, ...]]:
+    """Balancing moves: even out the route lengths, the longest no longer, the range no wider.
+
+    For the vehicles from the shortest route up and each of their neighbours with a longer
+    route (longest first), the pair's re-cuts (`_Team.recuts`) are planned until one lowers the
+    lengths' standard deviation (by 0.3 %) with neither a route longer than the team's longest
+    nor a wider range; the most even of that pair's is kept. Repeats until nothing evens the
+    routes out or `plans` new routes have been planned.
+    """
+    cells, routes = best
+    budget = planner.planned + plans
+    while planner.planned < budget:
+        if deadline is not None and time.perf_counter() > deadline:
+            break
+        lengths = [r.total_length for r in routes]
+        longest, spread = max(lengths), _spread(routes)
+        team = _Team(area, cells, model, k_samples, deadline)
+        top = None
+        pairs = [
+            (i, j)
+            for j in sorted(range(len(cells)), key=lambda v: (lengths[v], v))
+            for i in sorted(team.neighbours(j), key=lambda v: (-lengths[v], v))
+            if lengths[i] > lengths[j]
+        ]
+        for i, j in pairs:
+            for ci, cj in team.recuts(i, j, tries):
+                pair = []
+                for v, cell in ((i, ci), (j, cj)):
+                    route, new = planner.route(v, cell)
+                    if route is not None and new:
+                        model.calibrate(v, cell, route)
+                    pair.append(route)
+                if pair[0] is None or pair[1] is None:
+                    continue
+                trial = list(routes)
+                trial[i], trial[j] = pair[0], pair[1]
+                (width, dev), (width0, dev0) = _spread(trial), spread
+                evener = width <= width0 + _GAIN and dev < dev0 - _gain(dev0)
+                kept = top is None or dev < _spread(top[1])[1]
+                if evener and kept and _makespan(trial) <= longest + _GAIN:
+                    new_cells = list(cells)
+                    new_cells[i], new_cells[j] = ci, cj
+                    top = (tuple(new_cells), tuple(trial))
+                if planner.planned >= budget:
+                    break
+            if top is not None or planner.planned >= budget:
+                break
+        if top is None:
+            break
+        cells, routes = top
+    return cells, routes
+
+
 def refine_by_routes(
     cells: Sequence[Polygon],
     starts: Sequence[Pose],
@@ -1504,15 +1687,17 @@ def refine_by_routes(
     search: str = "dfs",
     time_budget_s: float | None = None,
 ) -> tuple[tuple[Polygon, ...], tuple[Route, ...]]:
-    """Cells re-cut with real routes in the loop, kept only if the longest route gets shorter.
+    """Cells re-cut with real routes in the loop, never keeping a longer longest route.
 
     `rounds` rounds re-optimise the cells pairwise (Algorithms 4-7) on `_RouteModel` costs fitted
     to the routes planned so far and plan the cells that changed; then the local step re-cuts
     the longest route's cell with a neighbour, trying the model's best few cuts with real routes
     (at most _POLISH_PLANS new routes). A new split is kept only if it beats the current one
     (`_better`: a shorter longest route, and for gains under 1 % routes no less even); the model is
-    re-fitted to every route planned, so a rejected round teaches the next. `routes` are the
-    cells' routes if already planned. Returns cells and routes per vehicle.
+    re-fitted to every route planned, so a rejected round teaches the next. Balancing moves
+    (`_even`, at most _EVEN_PLANS new routes) then even the routes out, the longest no longer
+    and the range no wider. `routes` are the cells' routes if already planned. Returns cells and
+    routes per vehicle.
     """
     _check_search(search, k_samples)
     t0 = time.perf_counter()

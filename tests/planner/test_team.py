@@ -357,3 +357,39 @@ def test_refine_by_routes_never_lengthens_the_longest(small_team) -> None:
     assert max(r.total_length for r in routes) <= base.makespan_m + 1e-6
     with pytest.raises(PlanningError, match="vehicles"):
         refine_by_routes(cells, starts[:2], opts)
+
+
+def test_lane_share_cuts_partition_the_pair() -> None:
+    # Two bands of 5 lanes (20 m) over a field with a hole: the cheapest cuts of the pair that
+    # share one strip's lanes end to end, each a partition of the pair into two whole cells.
+    field = orient(box(0, 0, 400, 200).difference(box(150, 60, 250, 140)), 1.0)
+    cells = initial_split(field, 2, 20.0)
+    objective = _Objective([(-50.0, -50.0)] * 2, 20.0, 1.0, 0.0, theta=0.5 * math.pi)
+    team = _Team(field, cells, objective, K_PLAN)
+    shares = team.shares(0, 1, 3)
+    assert shares
+    for ci, cj in shares:
+        assert_partition(field, (ci, cj), 2)
+        # a step across one strip: the cut is not parallel to the lanes (along x) throughout
+        cut = ci.boundary.intersection(cj.boundary)
+        assert cut.length > 0.0
+        assert cut.bounds[3] - cut.bounds[1] >= 20.0 - 1e-6
+    for ci, _ in team.recuts(0, 1, 2):
+        assert abs(ci.area - cells[0].area) > 1e-3 * field.area
+
+
+def test_team_plan_shares_lanes_where_bands_cannot_balance() -> None:
+    # Seven lane pieces (two holes across the middle lanes) for two vehicles from one corner:
+    # whole bands of lanes leave one vehicle far longer; sharing a strip evens them out.
+    field = orient(
+        box(-200, -100, 200, 100)
+        .difference(box(-140, -40, -60, 40))
+        .difference(box(50, -40, 150, 40)),
+        1.0,
+    )
+    starts = [(-300.0, -200.0, 0.0)] * 2
+    opts = PlanOptions(40.0, 30.0)
+    tp = plan_team(field, starts, opts, k_samples=K_PLAN)
+    assert_partition(field, tp.cells, 2)
+    assert tp.makespan_m <= tp.initial["makespan_m"]
+    assert tp.balance <= 1.10
