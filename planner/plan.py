@@ -12,13 +12,13 @@ from shapely.geometry import LineString, Polygon
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
 
-from planner.coverage import coverage_fraction, length_over
+from planner.coverage import coverage_fraction, lane_footprint, length_over
 from planner.detour import DEFAULT_MARGIN, NoFlyMap
 from planner.errors import PlanningError
 from planner.layout import baseline_layout, min_turn_layout
 from planner.path import Pose
 from planner.route import Route
-from planner.sweep import Lane
+from planner.sweep import Lane, sweep
 from planner.tolerance import LENGTH_EPS
 from planner.tour import plan_route
 
@@ -26,6 +26,8 @@ STRATEGIES = ("min-turn", "boustrophedon")
 TOUR_SOLVERS = ("local", "fast-tsp")
 # room (m) kept beyond the detours' own margin between a no-fly zone and a turn's circle
 NOFLY_MARGIN = 2.0 * DEFAULT_MARGIN
+# an area a dropped short lane left unimaged is patched when larger than this times d²
+_PATCH_MIN_AREA = 0.01
 
 
 @dataclass(frozen=True)
@@ -169,6 +171,59 @@ def lengthen_short_lanes(
     return tuple(out)
 
 
+def patch_dropped(
+    fields: Sequence[Polygon],
+    before: Sequence[Lane],
+    after: Sequence[Lane],
+    options: PlanOptions,
+    keep_out: BaseGeometry,
+    holes: BaseGeometry,
+    zones: BaseGeometry,
+    straight: float,
+) -> tuple[Lane, ...]:
+    """Lanes over what the short lanes dropped by `lengthen_short_lanes` would have imaged.
+
+    A piece of lane between two holes, too short for the camera to switch on and off and
+    unable to grow, leaves its strip unimaged. Each such uncovered piece of the fields is swept
+    on its own along one of the axes of its minimum rotated rectangle, the one with fewest lanes
+    too short to fly (along a gap between two holes, not across it), then fewest lanes. Patch
+    lanes too short to fly are dropped like any other.
+    """
+    d = options.spacing
+    kept = {(ln.a, ln.b) for ln in after}
+    dropped = [ln for ln in before if (ln.a, ln.b) not in kept]
+    area = unary_union(list(fields)).difference(keep_out)
+    lost = (
+        lane_footprint(dropped, d)
+        .intersection(area)
+        .difference(lane_footprint(after, d))
+        .buffer(0.0)
+    )
+    patches: list[Lane] = []
+    for piece in getattr(lost, "geoms", [lost]):
+        if not isinstance(piece, Polygon) or piece.area < _PATCH_MIN_AREA * d * d:
+            continue
+        lanes = min(
+            (sweep(piece, [piece], [th], d, keep_out=keep_out) for th in _axes(piece)),
+            key=lambda ls: (sum(ln.length < options.min_lane_length for ln in ls), len(ls)),
+        )
+        cell = next((ln.cell for ln in dropped if piece.distance(_segment(ln)) < d), 0)
+        patches += [replace(ln, cell=cell) for ln in lanes]
+    patches = list(clear_straights(patches, zones, straight + options.turn_radius))
+    return lengthen_short_lanes(patches, options.min_lane_length, holes, zones, straight)
+
+
+def _axes(piece: Polygon) -> tuple[float, float]:
+    """The directions of the two sides of the piece's minimum rotated rectangle."""
+    xy = np.asarray(piece.minimum_rotated_rectangle.exterior.coords)
+    e = xy[1:3] - xy[0:2]
+    return (math.atan2(e[0, 1], e[0, 0]), math.atan2(e[1, 1], e[1, 0]))
+
+
+def _segment(lane: Lane) -> LineString:
+    return LineString([lane.a, lane.b])
+
+
 def _coords(geom: BaseGeometry) -> list[tuple[float, float]]:
     parts = getattr(geom, "geoms", [geom])
     return [c for g in parts for c in g.coords]
@@ -195,7 +250,11 @@ def plan_coverage(
     # a lane end facing a zone needs its straight and then a turn's radius of room
     lanes = clear_straights(cover.lanes, zones, straight + options.turn_radius)
     if options.min_lane_length > 0:
-        lanes = lengthen_short_lanes(lanes, options.min_lane_length, holes, zones, straight)
+        grown = lengthen_short_lanes(lanes, options.min_lane_length, holes, zones, straight)
+        if len(grown) < len(lanes):
+            keep_out = unary_union([holes, *nofly])
+            grown += patch_dropped(fields, lanes, grown, options, keep_out, holes, zones, straight)
+        lanes = grown
     cover = replace(cover, lanes=lanes)
     if not cover.lanes:
         raise PlanningError("no lane fits in the field at this lane spacing")

@@ -1,0 +1,54 @@
+"""DESIGN.md's rules on the missions themselves, for random fields with holes and a no-fly zone.
+
+The planner's own property tests check lanes and routes; these check what an autopilot flies:
+the waypoints with their circumscribed turns and the camera switched where PX4 switches it.
+Run once with 40 examples per change of the planner (about 5 min); 8 here keep CI short.
+Found so far: a short lane between two holes dropped unpatched (orthogonal, seed 600, 2 holes,
+2 vehicles: 99.0 % coverage), fixed by planner.plan.patch_dropped.
+"""
+
+from __future__ import annotations
+
+import shapely
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import box
+
+from geo.frame import LocalFrame
+from geo.job import LocalJob
+from missions.check import violations
+from missions.run import plan_job
+from missions.vehicle import MissionSettings
+from planner.plan import PlanOptions
+from tests.planner.test_decompose import orthogonal_polygon, star_polygon
+
+
+@example(seed=600, shape="orthogonal", holes=2, vehicles=2)
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 10_000),
+    shape=st.sampled_from(["star", "orthogonal"]),
+    holes=st.integers(0, 2),
+    vehicles=st.integers(1, 2),
+)
+def test_random_field_missions_pass_the_rules(
+    seed: int, shape: str, holes: int, vehicles: int
+) -> None:
+    if shape == "star":
+        field = star_polygon(seed, 5 + seed % 8, holes)
+    else:
+        field = orthogonal_polygon(seed, 2 + seed % 4, holes, (seed % 314) / 100.0)
+    minx, miny, maxx, maxy = field.bounds
+    # beside the field, across the way from the launch point to part of it
+    zone = box(maxx + 150.0, miny, maxx + 350.0, (miny + maxy) / 2.0)
+    job = LocalJob(LocalFrame(45.0, 7.0), (field,), ("random",), ({},), (zone,), ())
+    mission = MissionSettings(trigger_distance_m=30.0)
+    options = PlanOptions(60.0, 40.0, min_lane_length=mission.switch_distance_m)
+    plan = plan_job(job, options, mission, [(maxx + 500.0, miny, None)], vehicles=vehicles)
+    assert violations(plan.check) == []  # coverage, holes, no-fly, fillets, imaging, landing
+    assert len(plan.vehicles) == vehicles
+    if vehicles > 1:
+        cells = plan.cover.cells
+        union = shapely.union_all(list(cells))
+        assert abs(union.area - field.area) < 1e-4 * field.area
+        assert sum(c.area for c in cells) - union.area < 1e-4 * field.area
