@@ -380,6 +380,14 @@ def cmd_upload(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_standin(args: argparse.Namespace) -> int:
+    """Stand-in autopilots that take missions the way PX4 SITL vehicles do."""
+    from missions.standin import serve
+
+    serve(args.vehicles, args.base_port, args.host, args.seconds)
+    return 0
+
+
 EXPORTS = ("waypoints", "plan", "geojson", "kml")
 
 
@@ -863,6 +871,35 @@ def build_parser() -> argparse.ArgumentParser:
         help="camera switch model for the imaging legs drawn (PX4 runs items this far early)",
     )
     p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser(
+        "standin",
+        help="stand-in autopilots for rehearsing an upload without aircraft (PX4 SITL layout)",
+        description="Run N stand-in vehicles laid out like a PX4 SITL multi-vehicle run: "
+        "instance i has sysid i+1 and sends its MAVLink (1 Hz heartbeats, mission protocol "
+        "answers) to UDP HOST:BASE_PORT+i, where swathwing upload listens with --connect "
+        "udpin:HOST:BASE_PORT+i. Each is MAVSDK's mission server (MissionRawServer); every "
+        "mission or geofence it receives is printed. Stops after --for seconds, on Ctrl-C or "
+        "SIGTERM.",
+        epilog=_examples(
+            "standin --vehicles 3 --for 120",
+            "standin --base-port 14550 --host 127.0.0.1",
+        ),
+        formatter_class=_Help,
+    )
+    p.add_argument("--vehicles", type=_count, default=1, metavar="N", help="how many vehicles")
+    p.add_argument(
+        "--base-port", type=_count, default=14540, metavar="P", help="UDP port of instance 0"
+    )
+    p.add_argument("--host", default="127.0.0.1", help="where the ground station listens")
+    p.add_argument(
+        "--for",
+        dest="seconds",
+        type=_positive,
+        metavar="S",
+        help="stop after this many seconds (default: run until Ctrl-C)",
+    )
+    p.set_defaults(func=cmd_standin)
     return ap
 
 

@@ -163,6 +163,8 @@ class WireItem(NamedTuple):
 
 # ----------------------------------------------------------------------------- wire values
 
+_FLOATS = struct.Struct("<5f")  # param1-4 and z as float32
+
 
 def _f32(value: float, what: str) -> float:
     try:
@@ -171,21 +173,25 @@ def _f32(value: float, what: str) -> float:
         raise MissionError(f"{what} = {value!r} does not fit a float32") from e
 
 
-def _int32(value: float, scale: float, what: str) -> int:
+def _int32(value: float, scale: float, seq: int, name: str) -> int:
     v = round(value * scale)
     if not -(2**31) <= v < 2**31:
-        raise MissionError(f"{what} = {value!r} does not fit the int32 of MISSION_ITEM_INT")
+        raise MissionError(
+            f"item {seq} {name} = {value!r} does not fit the int32 of MISSION_ITEM_INT"
+        )
     return v
 
 
-def _xy(value: float, frame: int, what: str) -> int:
+def _xy(value: float, frame: int, seq: int, name: str) -> int:
     if frame in _INT_FRAME:
         if not math.isfinite(value):
-            raise MissionError(f"{what} is {value!r}: a global-frame item needs a position")
-        return _int32(value, 1e7, what)
+            raise MissionError(
+                f"item {seq} {name} is {value!r}: a global-frame item needs a position"
+            )
+        return _int32(value, 1e7, seq, name)
     # Non-global frames (MAV_FRAME_MISSION: DO_ items) carry param5/6 as plain integers; NaN is
     # "unused" there and int32 has no NaN, so it goes as 0.
-    return _int32(value, 1.0, what) if math.isfinite(value) else 0
+    return _int32(value, 1.0, seq, name) if math.isfinite(value) else 0
 
 
 def to_wire(
@@ -194,9 +200,15 @@ def to_wire(
     """The MISSION_ITEM_INT values for these items (frames as their _INT variants)."""
     out = []
     for seq, it in enumerate(items):
-        where = f"item {seq}"
         frame = _INT_FRAME.get(int(it.frame), int(it.frame))
-        p = [_f32(v, f"{where} param{k + 1}") for k, v in enumerate(it.params)]
+        try:
+            p1, p2, p3, p4, z = _FLOATS.unpack(_FLOATS.pack(*it.params, it.alt))
+        except (OverflowError, struct.error):
+            # One of them does not fit: name it (the error message is only built here).
+            for k, v in enumerate(it.params):
+                _f32(v, f"item {seq} param{k + 1}")
+            _f32(it.alt, f"item {seq} altitude")
+            raise
         out.append(
             WireItem(
                 seq=seq,
@@ -205,13 +217,13 @@ def to_wire(
                 # The first item is marked current, as QGroundControl does (MAVSDK insists).
                 current=int(seq == 0),
                 autocontinue=int(bool(it.autocontinue)),
-                param1=p[0],
-                param2=p[1],
-                param3=p[2],
-                param4=p[3],
-                x=_xy(it.lat, frame, f"{where} latitude"),
-                y=_xy(it.lon, frame, f"{where} longitude"),
-                z=_f32(it.alt, f"{where} altitude"),
+                param1=p1,
+                param2=p2,
+                param3=p3,
+                param4=p4,
+                x=_xy(it.lat, frame, seq, "latitude"),
+                y=_xy(it.lon, frame, seq, "longitude"),
+                z=z,
                 mission_type=mission_type,
             )
         )
@@ -242,11 +254,30 @@ def _command_name(command: int) -> str:
     return entry.name.removeprefix("MAV_CMD_") if entry else f"command {command}"
 
 
+def _identical(s: WireItem, g: WireItem) -> bool:
+    """A quick yes: the same fields and float bits (a no is left to the field-by-field check,
+    which also takes -0.0 for 0.0 and any NaN for NaN)."""
+    try:
+        return (
+            g.command == s.command
+            and g.x == s.x
+            and g.y == s.y
+            and g.autocontinue == s.autocontinue
+            and _INT_FRAME.get(g.frame, g.frame) == s.frame
+            and _FLOATS.pack(s.param1, s.param2, s.param3, s.param4, s.z)
+            == _FLOATS.pack(g.param1, g.param2, g.param3, g.param4, g.z)
+        )
+    except (OverflowError, struct.error):
+        return False
+
+
 def compare(sent: Sequence[WireItem], got: Sequence[WireItem], what: str = "mission") -> str | None:
     """None if the vehicle holds exactly what was sent, else where and how it differs."""
     if len(got) != len(sent):
         return f"{what} readback has {len(got)} items, {len(sent)} were sent"
     for s, g in zip(sent, got, strict=True):
+        if _identical(s, g):
+            continue
         diffs = []
         if _INT_FRAME.get(g.frame, g.frame) != s.frame:
             diffs.append(f"frame sent {s.frame}, read {g.frame}")
@@ -379,6 +410,9 @@ class Link:
     """One MAVLink connection: our 1 Hz GCS heartbeat, and a reader thread that hands each
     vehicle's mission messages to that vehicle's inbox."""
 
+    heard = threading.Condition()
+    """Notified whenever any link hears a new vehicle (to wait for a vehicle on several links)."""
+
     def __init__(self, url: str) -> None:
         self.url = url
         self._conn = _open(url)
@@ -456,6 +490,9 @@ class Link:
         )
 
     def _run(self) -> None:
+        # Wait for data (not holding the lock), read what came and decode it: one select and one
+        # read per datagram. mavutil's recv_msg, called until it returns None, costs a second
+        # (empty) read per datagram and keeps per-message statistics nobody here uses.
         conn = self._conn
         next_hb = 0.0
         while not self._stop.is_set():
@@ -464,17 +501,29 @@ class Link:
                 self._heartbeat()
                 next_hb = now + HEARTBEAT_PERIOD_S
             try:
-                with self._io_lock:
-                    msg = conn.recv_msg()
-                if msg is None:
-                    conn.select(0.05)
+                if not conn.select(min(0.05, next_hb - now)):
                     continue
+                with self._io_lock:
+                    data = conn.recv()
+                msgs = self._decode(data) if data else ()
             except (OSError, ValueError):
                 if self._stop.is_set():
                     return
                 time.sleep(0.05)  # serial unplugged, socket error: keep beating, report timeouts
                 continue
-            self._dispatch(msg)
+            for msg in msgs:
+                self._dispatch(msg)
+
+    def _decode(self, data: bytes) -> list[Any]:
+        """The messages completed by these bytes (a partial one stays buffered for the next)."""
+        mav = self._conn.mav
+        out = []
+        msg = mav.parse_char(data)
+        # A datagram usually holds one whole message: ask for more only if bytes are left.
+        while msg is not None:
+            out.append(msg)
+            msg = mav.parse_char(b"") if mav.buf_len() else None
+        return out
 
     def _dispatch(self, msg: Any) -> None:
         kind = msg.get_type()
@@ -488,9 +537,13 @@ class Link:
                 and src != GCS_SYSID
             ):
                 with self._state:
-                    if src not in self._vehicles:
+                    new = src not in self._vehicles
+                    if new:
                         self._vehicles[src] = msg.get_srcComponent()
                         self._state.notify_all()
+                if new:
+                    with Link.heard:
+                        Link.heard.notify_all()
             return
         if kind not in _MISSION_MESSAGES:
             return
@@ -895,16 +948,16 @@ def _check_plans(plans: Mapping[int, Sequence[MissionItem]]) -> dict[int, list[W
 
 
 def _find(links: Sequence[Link], sysid: int, deadline: float) -> tuple[Link, int] | None:
-    while True:
-        for link in links:
-            compid = link.vehicles.get(sysid)
-            if compid is not None:
-                return link, compid
-        left = deadline - time.monotonic()
-        if left <= 0:
-            return None
-        # Block on the first link; other links are polled again every 50 ms.
-        links[0].wait_vehicle(sysid, min(left, 0.05))
+    with Link.heard:
+        while True:
+            for link in links:
+                compid = link.vehicles.get(sysid)
+                if compid is not None:
+                    return link, compid
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            Link.heard.wait(left)
 
 
 def _serve(

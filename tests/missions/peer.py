@@ -1,7 +1,9 @@
 """Vehicles and links for the upload tests, all on 127.0.0.1 and all closed by their owners.
 
-- `MavsdkPeer`: a real mission server, MAVSDK's MissionRawServer on a Mavsdk configured as an
-  autopilot component (in-process; MAVSDK runs its own C++ threads and sends 1 Hz heartbeats).
+- `missions.standin.StandInVehicle` (the package's): a real mission server, MAVSDK's
+  MissionRawServer on a Mavsdk configured as an autopilot; `received` gives what it accepted as
+  wire items, converted here on purpose (not with missions.upload_mavsdk's mapping, which the
+  tests check).
 - `FakeVehicle`: a minimal pymavlink vehicle on a plain UDP socket that sends heartbeats and
   answers the mission protocol as told: silently, with a NACK, or with a tampered readback.
 - `UdpProxy`: sits between the ground station and a vehicle and loses (seeded), duplicates and
@@ -11,7 +13,6 @@
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import heapq
 import itertools
 import os
@@ -25,46 +26,16 @@ from typing import Any
 
 os.environ["MAVLINK20"] = "1"
 
-from mavsdk import ComponentType, Configuration, LogLevel, Mavsdk, log_subscribe  # noqa: E402
-from mavsdk.cmavsdk_loader import _cmavsdk_lib  # noqa: E402
-from mavsdk.plugins.mission_raw_server import MissionRawServer, MissionRawServerResult  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
+from missions.standin import StandInVehicle, quiet_mavsdk  # noqa: E402
 from missions.upload import WireItem  # noqa: E402
 
 HOST = "127.0.0.1"
 MAVSDK_LOG: list[str] = []  # MAVSDK's warnings and errors, kept for failing tests to show
 
-
-def _quiet(level: LogLevel, message: str, file: str | None, line: int) -> bool:
-    if level >= LogLevel.WARN:
-        MAVSDK_LOG.append(f"{level.name}: {message}")
-        del MAVSDK_LOG[:-200]
-    return True  # swallow: MAVSDK's own printing would garble pytest's output
-
-
-log_subscribe(_quiet)
-
-
-# MAVSDK re-requests a missing item after 0.5 s; PX4 after 0.25 s (MAVLINK_MISSION_RETRY_TIMEOUT_
-# DEFAULT). The peer acts like PX4 by default, which keeps the loss tests short; with MAVSDK's own
-# 0.5 s (retry_s=None) they pass as well, only slower.
-PX4_RETRY_S = 0.25
-
-
-def _set_timeout(mavsdk: Mavsdk, seconds: float) -> None:
-    # Mavsdk::set_timeout_s, which the Python binding does not wrap (yet): call the C API.
-    lib = _cmavsdk_lib
-    lib.mavsdk_set_timeout_s.argtypes = [ctypes.c_void_p, ctypes.c_double]
-    lib.mavsdk_set_timeout_s.restype = None
-    lib.mavsdk_set_timeout_s(mavsdk._handle, seconds)
-
-
-def free_udp_port() -> int:
-    """A UDP port on 127.0.0.1 that was free a moment ago (bind port 0, read it back)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind((HOST, 0))
-        return s.getsockname()[1]
+# MAVSDK's own printing would garble pytest's output.
+quiet_mavsdk(MAVSDK_LOG)
 
 
 def _wire(it: Any) -> WireItem:
@@ -85,79 +56,11 @@ def _wire(it: Any) -> WireItem:
     )
 
 
-class MavsdkPeer:
-    """MAVSDK's MissionRawServer as vehicle `sysid`.
-
-    mode "udpin": it listens on `port` (the ground station uses udpout:127.0.0.1:port);
-    mode "udpout": it sends to 127.0.0.1:`remote_port`, where the ground station listens.
-    """
-
-    def __init__(
-        self,
-        sysid: int,
-        mode: str = "udpin",
-        remote_port: int | None = None,
-        retry_s: float | None = PX4_RETRY_S,
-    ) -> None:
-        self.sysid = sysid
-        cfg = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
-        cfg.system_id = sysid
-        self._mavsdk = Mavsdk(cfg)
-        cfg.destroy()
-        if retry_s is not None:
-            _set_timeout(self._mavsdk, retry_s)
-        if mode == "udpin":
-            self.port = free_udp_port()
-            url = f"udpin://{HOST}:{self.port}"
-            self.gcs_url = f"udpout:{HOST}:{self.port}"
-        elif mode == "udpout":
-            assert remote_port is not None
-            self.port = remote_port
-            url = f"udpout://{HOST}:{remote_port}"
-            self.gcs_url = f"udpin:{HOST}:{remote_port}"
-        else:
-            raise ValueError(mode)
-        self._missions: dict[int, list[list[WireItem]]] = {}  # by mission_type
-        self._got = threading.Condition()
-        try:
-            result = self._mavsdk.add_any_connection(url)
-            if int(result) != 0:
-                raise RuntimeError(f"MAVSDK cannot open {url}: {result!r}")
-            self._server = MissionRawServer(self._mavsdk.server_component())
-            self._server.subscribe_incoming_mission(self._incoming)
-        except BaseException:
-            self._mavsdk.destroy()
-            raise
-
-    def _incoming(self, result: MissionRawServerResult, plan: Any, _user: Any) -> None:
-        if result != MissionRawServerResult.SUCCESS:
-            return
-        items = [_wire(it) for it in plan.mission_items]
-        # MAVSDK reports fence uploads here too; an empty plan has no type to file it under.
-        mtype = items[0].mission_type if items else 0
-        with self._got:
-            self._missions.setdefault(mtype, []).append(items)
-            self._got.notify_all()
-
-    def received(self, mission_type: int = 0, timeout_s: float = 5.0) -> list[WireItem]:
-        """The last mission (or fence) the peer accepted; waits for one."""
-        deadline = time.monotonic() + timeout_s
-        with self._got:
-            while not self._missions.get(mission_type):
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise TimeoutError(f"peer {self.sysid} received no plan of type {mission_type}")
-                self._got.wait(left)
-            return self._missions[mission_type][-1]
-
-    def uploads(self, mission_type: int = 0) -> int:
-        """How many missions (or fences) the peer has accepted."""
-        with self._got:
-            return len(self._missions.get(mission_type, []))
-
-    def close(self) -> None:
-        """Stop MAVSDK: its threads and sockets."""
-        self._mavsdk.destroy()
+def received(
+    vehicle: StandInVehicle, mission_type: int = 0, timeout_s: float = 5.0
+) -> list[WireItem]:
+    """The last plan of `mission_type` the stand-in accepted, as wire items; waits for one."""
+    return [_wire(it) for it in vehicle.received(mission_type, timeout_s)]
 
 
 class FakeVehicle:

@@ -1,21 +1,22 @@
 """Uploading missions over MAVLink, against real peers on 127.0.0.1.
 
-The vehicle side is MAVSDK's MissionRawServer (tests/missions/peer.py) unless a test needs a
-vehicle that misbehaves on purpose (silent, NACK, tampered readback): a small pymavlink fake.
-Both backends run the same tests. Faults come from a UDP proxy between us and the peer.
+The vehicle side is MAVSDK's MissionRawServer (missions.standin.StandInVehicle) unless a test
+needs a vehicle that misbehaves on purpose (silent, NACK, tampered readback): a small pymavlink
+fake. Both backends run the same tests. Faults come from a UDP proxy between us and the peer.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import socket
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
-from peer import FakeVehicle, MavsdkPeer, UdpProxy
+from peer import FakeVehicle, UdpProxy, received
 from pymavlink.dialects.v20 import common as mavlink2
 
 from missions.errors import MissionError
@@ -36,6 +37,7 @@ from missions.item import (
     NAV_WAYPOINT,
     MissionItem,
 )
+from missions.standin import StandInVehicle
 from missions.upload import (
     Link,
     Timing,
@@ -120,17 +122,19 @@ def closing() -> Iterator[Callable[[Any], Any]]:
             thing.close()
 
 
-def peer_and_url(closing: Callable[[Any], Any], sysid: int, mode: str) -> tuple[MavsdkPeer, Any]:
+def peer_and_url(
+    closing: Callable[[Any], Any], sysid: int, mode: str
+) -> tuple[StandInVehicle, Any]:
     """A MAVSDK peer and what to connect to: a URL (peer listens), or an open Link (we do)."""
     if mode == "udpin":
-        peer = closing(MavsdkPeer(sysid, "udpin"))
+        peer = closing(StandInVehicle(sysid, "udpin"))
         return peer, peer.gcs_url
     link = closing(Link("udpin:127.0.0.1:0"))
-    peer = closing(MavsdkPeer(sysid, "udpout", remote_port=link.address[1]))
+    peer = closing(StandInVehicle(sysid, "udpout", link.address[1]))
     return peer, link
 
 
-def connect(closing: Callable[[Any], Any], sysid: int, via: str) -> tuple[MavsdkPeer, Any]:
+def connect(closing: Callable[[Any], Any], sysid: int, via: str) -> tuple[StandInVehicle, Any]:
     """A peer for `via`: the MAVSDK backend dials a listening peer; pymavlink listens itself, so
     that the peer's heartbeats come at once instead of a second after ours reached it."""
     return peer_and_url(closing, sysid, "udpin" if via == "mavsdk" else "udpout")
@@ -273,10 +277,10 @@ def test_upload_plan_to_peer_and_verify(
     )
     assert_ok(results)
     assert results[0].items == 60 and results[0].sysid == 1
-    same_fields(peer.received(), items)
+    same_fields(received(peer), items)
     # Everything in the .plan, compared with what the peer got, field by field.
     doc = json.loads(path.read_text())
-    for g, obj in zip(peer.received(), doc["mission"]["items"], strict=True):
+    for g, obj in zip(received(peer), doc["mission"]["items"], strict=True):
         p = [math.nan if v is None else v for v in obj["params"]]
         assert g.command == obj["command"] and g.autocontinue == int(obj["autoContinue"])
         for k, name in enumerate(("param1", "param2", "param3", "param4")):
@@ -309,8 +313,8 @@ def test_clear_fence_and_set_current(closing: Callable[[Any], Any], via: str) ->
     results = upload_team({3: items}, [url], via=via, fence=NOFLY, clear=True, set_current=True)
     assert_ok(results)
     assert results[0].fence_items == 4
-    same_fields(peer.received(), items)
-    same_fields(peer.received(MISSION_TYPE_FENCE), fence_items(NOFLY), MISSION_TYPE_FENCE)
+    same_fields(received(peer), items)
+    same_fields(received(peer, MISSION_TYPE_FENCE), fence_items(NOFLY), MISSION_TYPE_FENCE)
     fence = download(url, 3, mission_type=MISSION_TYPE_FENCE, via=via)
     assert compare(to_wire(fence_items(NOFLY), 1), to_wire(fence, 1), "fence") is None
 
@@ -327,17 +331,17 @@ def test_team_one_link_per_vehicle_by_sysid_not_port_order(
     assert_ok(results)
     assert [r.sysid for r in results] == [1, 2, 3]
     for s, peer in peers.items():
-        same_fields(peer.received(), plans[s])
+        same_fields(received(peer), plans[s])
 
 
 def test_team_on_one_shared_link(closing: Callable[[Any], Any]) -> None:
     link = closing(Link("udpin:127.0.0.1:0"))
     port = link.address[1]
-    peers = {s: closing(MavsdkPeer(s, "udpout", remote_port=port)) for s in (4, 5, 6)}
+    peers = {s: closing(StandInVehicle(s, "udpout", port)) for s in (4, 5, 6)}
     plans = {s: survey(50, 0.01 * s) for s in peers}
     assert_ok(upload_team(plans, [link]))
     for s, peer in peers.items():
-        same_fields(peer.received(), plans[s])
+        same_fields(received(peer), plans[s])
 
 
 @pytest.mark.parametrize("via", VIAS)
@@ -347,6 +351,26 @@ def test_missing_vehicle_fails_alone(closing: Callable[[Any], Any], via: str) ->
     assert results[0].ok
     assert not results[1].ok and "no heartbeat from sysid 7" in results[1].error
     assert "heard: 1" in results[1].error
+
+
+def test_link_decodes_several_messages_per_datagram_and_split_ones(
+    closing: Callable[[Any], Any],
+) -> None:
+    link = closing(Link("udpin:127.0.0.1:0"))
+    beats = [
+        mavlink2.MAVLink_heartbeat_message(
+            mavlink2.MAV_TYPE_FIXED_WING, mavlink2.MAV_AUTOPILOT_PX4, 0, 0, 3, 3
+        ).pack(mavlink2.MAVLink(None, srcSystem=s, srcComponent=1))
+        for s in (11, 12, 13)
+    ]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        # Two whole messages and half of a third in one datagram, its other half in the next
+        # (as bytes come off a serial line).
+        sock.sendto(beats[0] + beats[1] + beats[2][:7], link.address)
+        time.sleep(0.05)
+        sock.sendto(beats[2][7:], link.address)
+        for s in (11, 12, 13):
+            assert link.wait_vehicle(s, 2.0) == 1, s
 
 
 def test_ground_stations_and_cameras_are_not_vehicles(closing: Callable[[Any], Any]) -> None:
@@ -410,7 +434,7 @@ def test_two_thousand_items(closing: Callable[[Any], Any]) -> None:
     items = survey(2000)
     results = upload_team({1: items}, [url])
     assert_ok(results)
-    same_fields(peer.received(), items)
+    same_fields(received(peer), items)
     assert results[0].seconds < 30  # generous: about 0.3 s on loopback
 
 
@@ -421,7 +445,7 @@ def test_five_vehicles_in_parallel(closing: Callable[[Any], Any]) -> None:
     results = upload_team(plans, [url for _, url in conns.values()])
     assert_ok(results)
     for s, peer in peers.items():
-        same_fields(peer.received(), plans[s])
+        same_fields(received(peer), plans[s])
 
 
 # ----------------------------------------------------------------------------- faults
@@ -430,23 +454,23 @@ def test_five_vehicles_in_parallel(closing: Callable[[Any], Any]) -> None:
 @pytest.mark.parametrize("via", VIAS)
 def test_fault_packet_loss(closing: Callable[[Any], Any], via: str) -> None:
     proxy = closing(UdpProxy(seed=20, loss=0.2))
-    peer = closing(MavsdkPeer(1, "udpout", remote_port=proxy.vehicle_port))
+    peer = closing(StandInVehicle(1, "udpout", proxy.vehicle_port))
     items = survey(8)
     results = upload_team({1: items}, [proxy.gcs_url], via=via)
     assert_ok(results)
     assert proxy.stats["lost"] > 0
-    same_fields(peer.received(), items)
+    same_fields(received(peer), items)
 
 
 @pytest.mark.parametrize("via", VIAS)
 def test_fault_duplicates_and_reordering(closing: Callable[[Any], Any], via: str) -> None:
     proxy = closing(UdpProxy(seed=7, dup=0.2, reorder=0.2))
-    peer = closing(MavsdkPeer(1, "udpout", remote_port=proxy.vehicle_port))
+    peer = closing(StandInVehicle(1, "udpout", proxy.vehicle_port))
     items = survey(60)
     results = upload_team({1: items}, [proxy.gcs_url], via=via, fence=NOFLY)
     assert_ok(results)
     assert proxy.stats["dup"] > 0 and proxy.stats["held"] > 0
-    same_fields(peer.received(), items)
+    same_fields(received(peer), items)
 
 
 @pytest.mark.parametrize("via", VIAS)
@@ -484,7 +508,7 @@ def test_fault_nack_names_the_item(closing: Callable[[Any], Any]) -> None:
 @pytest.mark.parametrize("via", VIAS)
 def test_fault_link_dies_mid_upload(closing: Callable[[Any], Any], via: str) -> None:
     proxy = closing(UdpProxy(seed=3))
-    peer = closing(MavsdkPeer(1, "udpout", remote_port=proxy.vehicle_port))
+    peer = closing(StandInVehicle(1, "udpout", proxy.vehicle_port))
     items = survey(400)
 
     def progress(sysid: int, stage: str, done: int, total: int) -> None:

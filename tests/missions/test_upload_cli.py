@@ -6,9 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from peer import MavsdkPeer
-
 from missions.formats import read_plan_items
+from missions.standin import StandInVehicle
 from missions.upload import to_wire
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -24,7 +23,7 @@ def run(*args, timeout=120):
 def test_plan_then_upload_to_the_peer(tmp_path):
     out = tmp_path / "out"
     assert run("plan", DATA / "thesis-spiral.geojson", "-o", out, "--no-preview").returncode == 0
-    peer = MavsdkPeer(1, "udpin")
+    peer = StandInVehicle(1, "udpin")
     try:
         r = run("upload", out, "--connect", peer.gcs_url, "--timeout", "10")
         assert r.returncode == 0, r.stdout + r.stderr
