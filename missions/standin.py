@@ -5,7 +5,8 @@ it sends 1 Hz heartbeats as its sysid, takes mission and fence uploads, serves t
 readback, and keeps what it accepted. `serve` runs a team of them laid out like PX4 SITL's
 multi-vehicle setup, so that `swathwing upload` can be tried without an aircraft or a simulator.
 
-MAVSDK prints its log to stdout on its own; `quiet_mavsdk` is the caller's choice to stop that.
+MAVSDK prints its log to stdout on its own; `quiet_mavsdk` is the caller's choice to stop that
+(and the one place in the package that installs MAVSDK's process-wide log hook).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import socket
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from types import FrameType
 from typing import Literal, TextIO
 
@@ -45,24 +46,45 @@ as MAVSDK's MissionRawServer items (the MISSION_ITEM_INT fields as received)."""
 _KIND = {0: "mission", 1: "fence", 2: "rally points"}
 
 
-def quiet_mavsdk(keep: list[str] | None = None) -> None:
-    """Stop MAVSDK's own printing, process-wide (MAVSDK has one log hook; this replaces it).
+_log_lock = threading.Lock()  # taken by the hook, so never while calling into MAVSDK
+_install_lock = threading.Lock()
+_keeps: list[list[str]] = []
+_hidden: set[str] = set()
+_hooked = False
 
-    Without `keep`, MAVSDK's debug and info lines are dropped and its warnings and errors still
-    printed. With `keep`, nothing is printed: warnings and errors are appended to `keep` (the
-    last 200 are kept), e.g. for a test to show when it fails.
-    """
 
-    def hook(level: LogLevel, message: str, file: str | None, line: int) -> bool:
-        if level < LogLevel.WARN:
-            return True
-        if keep is None:
-            return False
-        keep.append(f"{level.name}: {message}")
-        del keep[:-200]
+def _log_hook(level: LogLevel, message: str, file: str | None, line: int) -> bool:
+    """MAVSDK's log callback (from any thread): True stops MAVSDK printing the line itself."""
+    if level < LogLevel.WARN:
         return True
+    with _log_lock:
+        for keep in _keeps:
+            keep.append(f"{level.name}: {message}")
+            del keep[:-200]
+        return bool(_keeps) or message.startswith(tuple(_hidden))
 
-    log_subscribe(hook)
+
+def quiet_mavsdk(keep: list[str] | None = None, *, hide: Sequence[str] = ()) -> None:
+    """Stop MAVSDK's own printing of its debug and info lines, process-wide.
+
+    MAVSDK has one log hook per process: this is the one place that installs it (once), and
+    every call adds to what it does, undoing nothing an earlier call asked for, so callers do
+    not override each other (the stand-ins, the MAVSDK upload backend, the tests).
+
+    Warnings and errors are still printed by MAVSDK, but not those that start with one of the
+    `hide` prefixes. With `keep`, none is printed: each is appended to `keep` instead (its last
+    200 kept), e.g. for a test to show when it fails. Several lists may keep them, each gets
+    every line; passing the same list again changes nothing.
+    """
+    global _hooked
+    with _log_lock:
+        if keep is not None and all(k is not keep for k in _keeps):
+            _keeps.append(keep)
+        _hidden.update(hide)
+    with _install_lock:
+        if not _hooked:
+            log_subscribe(_log_hook)
+            _hooked = True
 
 
 def _set_timeout(mavsdk: Mavsdk, seconds: float) -> None:

@@ -406,9 +406,23 @@ def _open(url: str) -> Any:
         raise MissionError(f"cannot open link {url!r}: {e}") from e
 
 
+_STREAMS = (mavutil.mavtcp, mavutil.mavtcpin)  # TCP out and in (and mavuds, a mavtcp)
+_READ_SIZE = 65536
+_CLOSED = object()
+"""Put in every inbox of a link the vehicle closed, to wake the vehicle threads waiting there."""
+
+
+class _Hangup(Exception):
+    """The vehicle closed its end of a stream link (the message says which link and how)."""
+
+
 class Link:
     """One MAVLink connection: our 1 Hz GCS heartbeat, and a reader thread that hands each
-    vehicle's mission messages to that vehicle's inbox."""
+    vehicle's mission messages to that vehicle's inbox.
+
+    A TCP link that the vehicle closes (or resets) is over: its reader stops, and `failure`
+    says so, which fails the vehicles on it at once instead of at their timeouts.
+    """
 
     heard = threading.Condition()
     """Notified whenever any link hears a new vehicle (to wait for a vehicle on several links)."""
@@ -422,6 +436,12 @@ class Link:
         self._state = threading.Condition()
         self._vehicles: dict[int, int] = {}  # sysid -> compid of its autopilot
         self._inboxes: dict[int, queue.SimpleQueue[Any]] = {}
+        self._failure: str | None = None
+        self._stream = isinstance(self._conn, _STREAMS)
+        if isinstance(self._conn, mavutil.mavtcp):
+            # mavtcp prints to stdout when a send finds the connection reset, and does nothing
+            # else without autoreconnect: the reader reports the closed link instead.
+            self._conn.handle_disconnect = lambda: None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"mavlink {url}", daemon=True)
         self._thread.start()
@@ -450,6 +470,11 @@ class Link:
             return None
 
     @property
+    def failure(self) -> str | None:
+        """Why the link is gone ("link tcp:HOST:PORT closed by the vehicle"); None while up."""
+        return self._failure
+
+    @property
     def vehicles(self) -> dict[int, int]:
         """The vehicles heard so far: sysid -> compid of the autopilot."""
         with self._state:
@@ -461,7 +486,7 @@ class Link:
         with self._state:
             while sysid not in self._vehicles:
                 left = deadline - time.monotonic()
-                if left <= 0 or self._stop.is_set():
+                if left <= 0 or self._stop.is_set() or self._failure is not None:
                     return None
                 self._state.wait(min(left, 0.1))
             return self._vehicles[sysid]
@@ -473,7 +498,9 @@ class Link:
 
     def send(self, msg: Any) -> None:
         """Send one message (thread-safe: vehicles on a shared link send from their threads)."""
-        # A dead link shows up as timeouts, reported by the transfer.
+        if self._failure is not None:
+            return  # closed by the vehicle: nobody to send to
+        # Otherwise a dead link shows up as timeouts, reported by the transfer.
         with self._io_lock, contextlib.suppress(OSError):
             self._conn.mav.send(msg)
 
@@ -504,8 +531,11 @@ class Link:
                 if not conn.select(min(0.05, next_hb - now)):
                     continue
                 with self._io_lock:
-                    data = conn.recv()
+                    data = self._recv()
                 msgs = self._decode(data) if data else ()
+            except _Hangup as e:
+                self._hang_up(str(e))
+                return
             except (OSError, ValueError):
                 if self._stop.is_set():
                     return
@@ -513,6 +543,37 @@ class Link:
                 continue
             for msg in msgs:
                 self._dispatch(msg)
+
+    def _recv(self) -> bytes:
+        """What the link has for us; raises _Hangup once the vehicle closed a TCP link.
+
+        A TCP stream is read here and not by pymavlink, which, when the vehicle closes its end,
+        prints "EOF on TCP socket" and returns b"" every time again (the socket stays readable:
+        a busy loop, writing to stdout).
+        """
+        sock = getattr(self._conn, "port", None) if self._stream else None
+        if not isinstance(sock, socket.socket):
+            return self._conn.recv()  # a datagram, a serial line, or tcpin taking its vehicle
+        try:
+            data = sock.recv(_READ_SIZE)
+        except BlockingIOError:
+            return b""
+        except ConnectionError as e:
+            raise _Hangup(f"link {self.url} closed by the vehicle ({e.strerror})") from e
+        if not data:
+            raise _Hangup(f"link {self.url} closed by the vehicle")
+        return data
+
+    def _hang_up(self, failure: str) -> None:
+        """The vehicle closed the link: wake everyone waiting on it, with `failure` to report."""
+        with self._state:
+            self._failure = failure
+            boxes = list(self._inboxes.values())
+            self._state.notify_all()
+        for box in boxes:
+            box.put(_CLOSED)
+        with Link.heard:
+            Link.heard.notify_all()
 
     def _decode(self, data: bytes) -> list[Any]:
         """The messages completed by these bytes (a partial one stays buffered for the next)."""
@@ -584,6 +645,8 @@ class _Vehicle:
     def _next(self, kinds: frozenset[str], timeout_s: float) -> Any | None:
         deadline = time.monotonic() + timeout_s
         while True:
+            if (failure := self.link.failure) is not None:
+                raise UploadError(failure)
             left = deadline - time.monotonic()
             if left <= 0:
                 return None
@@ -591,6 +654,8 @@ class _Vehicle:
                 msg = self._inbox.get(timeout=left)
             except queue.Empty:
                 return None
+            if msg is _CLOSED:
+                continue  # the link's failure is raised above
             kind = msg.get_type()
             if kind == "STATUSTEXT":
                 self.status = msg.text
@@ -605,7 +670,7 @@ class _Vehicle:
                 msg = self._inbox.get_nowait()
             except queue.Empty:
                 return
-            if msg.get_type() == "STATUSTEXT":
+            if msg is not _CLOSED and msg.get_type() == "STATUSTEXT":
                 self.status = msg.text
 
     def _timeout(self, what: str) -> UploadError:
@@ -948,6 +1013,8 @@ def _check_plans(plans: Mapping[int, Sequence[MissionItem]]) -> dict[int, list[W
 
 
 def _find(links: Sequence[Link], sysid: int, deadline: float) -> tuple[Link, int] | None:
+    """The link that carries `sysid` and its autopilot's compid; None at the deadline, or as
+    soon as every link was closed by its vehicle."""
     with Link.heard:
         while True:
             for link in links:
@@ -955,7 +1022,7 @@ def _find(links: Sequence[Link], sysid: int, deadline: float) -> tuple[Link, int
                 if compid is not None:
                     return link, compid
             left = deadline - time.monotonic()
-            if left <= 0:
+            if left <= 0 or all(link.failure is not None for link in links):
                 return None
             Link.heard.wait(left)
 
@@ -977,13 +1044,14 @@ def _serve(
     found = _find(links, sysid, deadline)
     if found is None:
         heard = sorted({s for link in links for s in link.vehicles})
+        closed = "".join(f"; {link.failure}" for link in links if link.failure is not None)
         return UploadResult(
             sysid,
             False,
             n,
             0.0,
             f"no heartbeat from sysid {sysid} on any link (heard: "
-            f"{', '.join(map(str, heard)) or 'no vehicle'})",
+            f"{', '.join(map(str, heard)) or 'no vehicle'}{closed})",
             nf,
         )
     link, compid = found
@@ -1063,7 +1131,8 @@ def upload_team(
     by its heartbeat's sysid on whichever link carries it. `fence`: no-fly polygons ((lat, lon)
     rings), the same for all or per sysid, uploaded as MAV_MISSION_TYPE_FENCE. `clear`:
     MISSION_CLEAR_ALL first; `set_current`: make item 0 current after the readback.
-    `timeout_s`: how long to wait for each vehicle's heartbeat. `progress`: see `Progress`.
+    `timeout_s`: how long to wait for each vehicle's heartbeat (a TCP link its vehicle closes
+    fails that vehicle at once, naming the link). `progress`: see `Progress`.
     `timing`: protocol timeouts (for the MAVSDK backend only its give-up time, MAVSDK keeps its
     own timeouts). Raises MissionError for bad input (plans, URLs), never for a vehicle's
     failure: that is in its result.
@@ -1146,7 +1215,9 @@ def download(
     try:
         compid = link.wait_vehicle(sysid, timeout_s)
         if compid is None:
-            raise UploadError(f"no heartbeat from sysid {sysid} on {link.url} in {timeout_s:g} s")
+            raise UploadError(
+                link.failure or f"no heartbeat from sysid {sysid} on {link.url} in {timeout_s:g} s"
+            )
         v = _Vehicle(link, sysid, compid, timing or Timing())
         return [from_wire(w) for w in v.download(mission_type, lambda k: None)]
     finally:

@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TypeVar
 
-from mavsdk import Configuration, LogLevel, Mavsdk, log_subscribe
+from mavsdk import Configuration, Mavsdk
 from mavsdk.plugins.mission_raw import (
     MissionItem as RawItem,
 )
@@ -27,6 +27,7 @@ from mavsdk.plugins.mission_raw import (
 
 from missions.errors import MissionError
 from missions.item import MISSION_TYPE_FENCE, MISSION_TYPE_MISSION
+from missions.standin import quiet_mavsdk
 from missions.upload import (
     GCS_COMPID,
     GCS_SYSID,
@@ -53,14 +54,11 @@ _KIND = {MISSION_TYPE_MISSION: "mission", MISSION_TYPE_FENCE: "fence"}
 _GUARD_S = 60.0
 _TRANSFERS = 6  # like the pymavlink backend: the first try and 5 retries
 _RETRY_ON = frozenset({MissionRawResult.TIMEOUT})
+# MAVSDK calls back when it first hears from a system (and when one times out), but not when an
+# autopilot joins a system it already knows from another component (a camera or companion whose
+# heartbeat came first): between callbacks the systems are looked at again this often.
+_RESCAN_S = 0.5
 T = TypeVar("T")
-
-
-def _log(level: LogLevel, message: str, file: str | None, line: int) -> bool:
-    # MAVSDK prints its debug and info chatter to stdout, which would garble the progress bars;
-    # warnings and errors still go through its own printing.
-    # Dropped progress callbacks (MAVSDK's queue is bounded) only thin out the bar's updates.
-    return level < LogLevel.WARN or message.startswith("Dropping subscription callbacks")
 
 
 def mavsdk_url(url: str) -> str:
@@ -131,7 +129,11 @@ class _Gcs:
     """One Mavsdk ground station with every link added; finds vehicles by heartbeat sysid."""
 
     def __init__(self, urls: Sequence[str]) -> None:
-        log_subscribe(_log)
+        # MAVSDK prints its debug and info chatter to stdout, which would garble the progress
+        # bars; warnings and errors still go through its own printing (or a caller's `keep`),
+        # but not dropped progress callbacks (MAVSDK's queue is bounded): they only thin out
+        # the bar's updates.
+        quiet_mavsdk(hide=("Dropping subscription callbacks",))
         # Manual configuration: sysid 255 / compid 190 like the pymavlink backend, and heartbeats
         # from the start so that a vehicle listening on udpin learns where we are.
         cfg = Configuration.create_manual(GCS_SYSID, GCS_COMPID, True)
@@ -139,7 +141,10 @@ class _Gcs:
         cfg.destroy()
         self._lock = threading.Lock()
         self._systems: dict[int, Any] = {}
+        self._news = 0  # new-system callbacks so far
+        self._changed = threading.Condition()
         try:
+            self.mavsdk.subscribe_on_new_system(self._on_new_system)
             for url in urls:
                 murl = mavsdk_url(url)
                 result = self.mavsdk.add_any_connection(murl)
@@ -150,27 +155,43 @@ class _Gcs:
             raise
 
     def close(self) -> None:
+        """Destroy the Mavsdk instance: its threads, sockets and systems."""
         self.mavsdk.destroy()
 
-    def system(self, sysid: int, deadline: float) -> Any | None:
-        """The autopilot system `sysid` once its heartbeat is heard; None at the deadline."""
-        while True:
-            with self._lock:
-                if sysid in self._systems:
-                    return self._systems[sysid]
+    def _on_new_system(self, _user: object) -> None:
+        # From MAVSDK's callback thread: only wake the waiters, who look at the systems.
+        with self._changed:
+            self._news += 1
+            self._changed.notify_all()
+
+    def _known(self, sysid: int) -> Any | None:
+        """The autopilot system `sysid` if MAVSDK has heard it (keeping every autopilot seen)."""
+        with self._lock:
+            if sysid not in self._systems:
                 for s in self.mavsdk.get_systems():
                     sid = s.get_system_id()
                     if s.has_autopilot() and sid not in self._systems:
                         self._systems[sid] = s
                     else:
                         s.destroy()
-                if sysid in self._systems:
-                    return self._systems[sysid]
-            if time.monotonic() >= deadline:
-                return None
-            time.sleep(0.05)
+            return self._systems.get(sysid)
+
+    def system(self, sysid: int, deadline: float) -> Any | None:
+        """The autopilot system `sysid` once its heartbeat is heard; None at the deadline."""
+        while True:
+            with self._changed:
+                news = self._news
+            if (system := self._known(sysid)) is not None:
+                return system
+            with self._changed:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                if self._news == news:  # else a system came while looking: look again
+                    self._changed.wait(min(left, _RESCAN_S))
 
     def heard(self) -> list[int]:
+        """The sysids of the autopilots found so far."""
         with self._lock:
             return sorted(self._systems)
 

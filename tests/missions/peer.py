@@ -4,8 +4,10 @@
   MissionRawServer on a Mavsdk configured as an autopilot; `received` gives what it accepted as
   wire items, converted here on purpose (not with missions.upload_mavsdk's mapping, which the
   tests check).
-- `FakeVehicle`: a minimal pymavlink vehicle on a plain UDP socket that sends heartbeats and
-  answers the mission protocol as told: silently, with a NACK, or with a tampered readback.
+- `FakeVehicle`: a minimal pymavlink vehicle on a plain UDP socket (or a TCP server) that sends
+  heartbeats and answers the mission protocol as told: silently, with a NACK, with a tampered
+  readback, or by hanging up mid-upload.
+- `TcpHangUp`: a TCP server that closes each connection it accepts.
 - `UdpProxy`: sits between the ground station and a vehicle and loses (seeded), duplicates and
   reorders datagrams, or stops forwarding altogether.
 """
@@ -65,13 +67,15 @@ def received(
 
 class FakeVehicle:
     """A minimal vehicle on a plain UDP socket bound to 127.0.0.1:`port` (ground station:
-    udpout:127.0.0.1:port). It stores uploaded missions and serves them back, unless told:
+    udpout:127.0.0.1:port), or with `tcp` a TCP server there that takes one ground station
+    (tcp:127.0.0.1:port). It stores uploaded missions and serves them back, unless told:
 
     silent: heartbeats only; nack_count: answer MISSION_COUNT with MISSION_ACK `nack`;
     nack_item=k: answer item k with `nack`; tamper(items) -> items: what the readback returns;
     mav_type / autopilot: what its heartbeat claims to be; ignore_counts=k: ignore the first k
     MISSION_COUNTs; legacy_requests: ask with MISSION_REQUEST; answer_set_current /
-    answer_command: confirm MISSION_SET_CURRENT / MAV_CMD_DO_SET_MISSION_CURRENT.
+    answer_command: confirm MISSION_SET_CURRENT / MAV_CMD_DO_SET_MISSION_CURRENT;
+    hang_up_at=k (tcp): close the connection when item k of an upload comes, and take no other.
     """
 
     def __init__(
@@ -89,8 +93,12 @@ class FakeVehicle:
         ignore_counts: int = 0,
         legacy_requests: bool = False,
         answer_command: bool = False,
+        tcp: bool = False,
+        hang_up_at: int | None = None,
     ) -> None:
         self.sysid = sysid
+        self.hang_up_at = hang_up_at
+        self.hung_up = threading.Event()
         self.ignore_counts = ignore_counts
         self.legacy_requests = legacy_requests
         self.answer_command = answer_command
@@ -104,10 +112,14 @@ class FakeVehicle:
         self.answer_set_current = answer_set_current
         self.stored: dict[int, list[Any]] = {}  # mission_type -> MISSION_ITEM_INT messages
         self.received: list[str] = []  # types of the mission messages received
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM if tcp else socket.SOCK_DGRAM)
         self._sock.bind((HOST, 0))
         self.port = self._sock.getsockname()[1]
-        self.gcs_url = f"udpout:{HOST}:{self.port}"
+        self.gcs_url = f"{'tcp' if tcp else 'udpout'}:{HOST}:{self.port}"
+        if tcp:
+            self._sock.listen(1)
+        self._tcp = tcp
+        self._stream: socket.socket | None = None  # the ground station's TCP connection
         self._mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
         self._mav.robust_parsing = True
         self._peer: tuple[str, int] | None = None
@@ -117,10 +129,18 @@ class FakeVehicle:
         self._thread.start()
 
     def close(self) -> None:
-        """Stop and close the socket."""
+        """Stop and close the sockets."""
         self._stop.set()
         self._thread.join(timeout=2.0)
+        self._hang_up()
         self._sock.close()
+
+    def _hang_up(self) -> None:
+        if self._stream is not None:
+            self.hung_up.set()  # first: the ground station may notice the close at once
+            self._peer = None
+            self._stream.close()
+            self._stream = None
 
     def _send(self, msg: Any) -> None:
         if self._peer is None:
@@ -128,7 +148,34 @@ class FakeVehicle:
         buf = msg.pack(self._mav)
         self._mav.seq = (self._mav.seq + 1) % 256
         with contextlib.suppress(OSError):
-            self._sock.sendto(buf, self._peer)
+            if self._stream is not None:
+                self._stream.sendall(buf)
+            else:
+                self._sock.sendto(buf, self._peer)
+
+    def _receive(self) -> tuple[bytes, tuple[str, int]] | None:
+        """What came, and from where; None if nothing did. A TCP vehicle takes its one ground
+        station here (b"" from it at first), and hangs up when that one leaves."""
+        if self.hung_up.is_set():
+            self._stop.wait(0.02)  # one ground station only
+            return None
+        sock = self._stream or self._sock
+        ready, _, _ = select.select([sock], [], [], 0.02)
+        if not ready:
+            return None
+        try:
+            if not self._tcp:
+                return sock.recvfrom(65535)
+            if self._stream is None:
+                self._stream, addr = self._sock.accept()
+                return b"", addr
+            data = self._stream.recv(65535)
+        except OSError:
+            return None
+        if not data:
+            self._hang_up()
+            return None
+        return data, self._peer or (HOST, 0)
 
     def _heartbeat(self) -> None:
         self._send(
@@ -149,13 +196,10 @@ class FakeVehicle:
             if now >= next_hb and self._peer is not None:
                 self._heartbeat()
                 next_hb = now + 1.0
-            ready, _, _ = select.select([self._sock], [], [], 0.02)
-            if not ready:
+            got = self._receive()
+            if got is None:
                 continue
-            try:
-                data, addr = self._sock.recvfrom(65535)
-            except OSError:
-                continue
+            data, addr = got
             first = self._peer is None
             self._peer = addr
             if first:
@@ -189,6 +233,9 @@ class FakeVehicle:
         elif kind == "MISSION_ITEM_INT" and self._upload is not None:
             up = self._upload
             if msg.seq != len(up["items"]):
+                return
+            if self.hang_up_at is not None and msg.seq == self.hang_up_at:
+                self._hang_up()
                 return
             if self.nack_item is not None and msg.seq == self.nack_item:
                 self._upload = None
@@ -255,6 +302,34 @@ class FakeVehicle:
     def _readback(self, mission_type: int) -> list[Any]:
         items = list(self.stored.get(mission_type, []))
         return self.tamper(items) if self.tamper else items
+
+
+class TcpHangUp:
+    """A TCP server on 127.0.0.1 that closes every connection as soon as it accepts it: a
+    vehicle that hangs up before saying anything (ground station: tcp:127.0.0.1:port)."""
+
+    def __init__(self) -> None:
+        self._sock = socket.create_server((HOST, 0))
+        self.port = self._sock.getsockname()[1]
+        self.gcs_url = f"tcp:{HOST}:{self.port}"
+        self.accepted = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="tcp hang-up", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        """Stop and close the server socket."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self._sock.close()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self._sock], [], [], 0.02)
+            if ready:
+                conn, _ = self._sock.accept()
+                conn.close()
+                self.accepted += 1
 
 
 class UdpProxy:

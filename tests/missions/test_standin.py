@@ -19,7 +19,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from peer import HOST, _wire
+from mavsdk import Configuration, Mavsdk
+from peer import HOST, MAVSDK_LOG, _wire
 
 from missions.errors import MissionError
 from missions.item import (
@@ -30,7 +31,7 @@ from missions.item import (
     NAV_WAYPOINT,
     MissionItem,
 )
-from missions.standin import serve
+from missions.standin import quiet_mavsdk, serve
 from missions.upload import compare, fence_items, to_wire, upload_team
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -179,3 +180,29 @@ def test_serve_refuses_what_cannot_be_laid_out() -> None:
         serve(0)
     with pytest.raises(MissionError, match="not all UDP ports"):
         serve(3, 65534)
+
+
+def mavsdk_error() -> None:
+    """Make MAVSDK log one error ("Unknown protocol") from this thread."""
+    cfg = Configuration.create_manual(245, 190, False)
+    mavsdk = Mavsdk(cfg)
+    cfg.destroy()
+    try:
+        assert int(mavsdk.add_any_connection("bogus://nowhere")) != 0
+    finally:
+        mavsdk.destroy()
+
+
+def test_quiet_mavsdk_adds_to_the_one_hook_and_overrides_nobody(
+    base_port: int, capfd: pytest.CaptureFixture[str]
+) -> None:
+    mine: list[str] = []
+    quiet_mavsdk(mine)
+    quiet_mavsdk(mine)  # the same list again: kept once
+    serve(1, base_port, seconds=0.1, out=io.StringIO())  # quiet: quiet_mavsdk() once more
+    MAVSDK_LOG.clear()
+    mavsdk_error()
+    assert mine == ["ERROR: Unknown protocol"]
+    assert MAVSDK_LOG == ["ERROR: Unknown protocol"]  # the tests' own list still keeps it
+    out, err = capfd.readouterr()
+    assert "Unknown protocol" not in out + err

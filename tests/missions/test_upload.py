@@ -7,16 +7,20 @@ fake. Both backends run the same tests. Faults come from a UDP proxy between us 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
+import re
 import socket
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
-from peer import FakeVehicle, UdpProxy, received
+from peer import MAVSDK_LOG, FakeVehicle, TcpHangUp, UdpProxy, received
 from pymavlink.dialects.v20 import common as mavlink2
 
 from missions.errors import MissionError
@@ -53,7 +57,7 @@ from missions.upload import (
     to_wire,
     upload_team,
 )
-from missions.upload_mavsdk import mavsdk_url
+from missions.upload_mavsdk import _Gcs, mavsdk_url
 
 VIAS = ["pymavlink", "mavsdk"]
 HOME = (47.397742, 8.545594, 488.0)
@@ -101,6 +105,22 @@ def same_fields(got: list[WireItem], items: list[MissionItem], mtype: int = 0) -
 def assert_ok(results: list[UploadResult]) -> None:
     bad = [r for r in results if not r.ok]
     assert not bad, bad
+
+
+def native_threads() -> set[int]:
+    """The ids of this process's threads, Python's and MAVSDK's alike (Linux)."""
+    return {int(tid) for tid in os.listdir("/proc/self/task")}
+
+
+def open_sockets() -> set[str]:
+    """The sockets this process holds ("socket:[inode]"), Python's and MAVSDK's alike (Linux)."""
+    out = set()
+    for fd in os.listdir("/proc/self/fd"):
+        with contextlib.suppress(OSError):  # the listing's own fd, closed by now
+            target = os.readlink(f"/proc/self/fd/{fd}")
+            if target.startswith("socket:"):
+                out.add(target)
+    return out
 
 
 # ----------------------------------------------------------------------------- fixtures
@@ -353,6 +373,84 @@ def test_missing_vehicle_fails_alone(closing: Callable[[Any], Any], via: str) ->
     assert "heard: 1" in results[1].error
 
 
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts threads in /proc")
+@pytest.mark.parametrize("via", VIAS)
+def test_upload_team_leaves_no_thread_or_socket_behind(
+    closing: Callable[[Any], Any], via: str
+) -> None:
+    peer, url = connect(closing, 1, via)
+    nack = closing(FakeVehicle(2, nack_count=True))
+    hang_up = closing(TcpHangUp())
+    assert_ok(upload_team({1: survey(10)}, [url], via=via))  # the peer starts its own threads
+    python_before, native_before = set(threading.enumerate()), native_threads()
+    sockets_before = open_sockets()
+    plans = {1: survey(30), 2: survey(10), 7: survey(5)}
+    results = upload_team(plans, [url, nack.gcs_url], via=via, timeout_s=1.0)
+    assert [r.ok for r in results] == [True, False, False], results
+    assert not upload_team({1: survey(5)}, [hang_up.gcs_url], via=via, timeout_s=1.0)[0].ok
+    assert open_sockets() <= sockets_before
+    # A joined thread may take a moment to leave the kernel's list; one left running does not.
+    deadline = time.monotonic() + 2.0
+    while (left := native_threads() - native_before) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    named = [
+        t.name for t in threading.enumerate() if t not in python_before and t.native_id in left
+    ]
+    assert not left, named
+
+
+def test_link_closed_by_a_tcp_vehicle_is_over_at_once(closing: Callable[[Any], Any]) -> None:
+    server = closing(TcpHangUp())
+    link = closing(Link(server.gcs_url))
+    t0 = time.monotonic()
+    assert link.wait_vehicle(1, 5.0) is None
+    assert time.monotonic() - t0 < 2.0
+    # closed, or reset if our heartbeat was still unread there
+    assert link.failure.startswith(f"link {server.gcs_url} closed by the vehicle")
+    # No busy loop on the dead socket: the link takes (next to) no CPU time from now on.
+    cpu0 = time.process_time()
+    time.sleep(0.5)
+    assert time.process_time() - cpu0 < 0.2
+    with pytest.raises(UploadError, match=re.escape(f"link {server.gcs_url} closed by the")):
+        download(link, 1, timeout_s=5.0)
+
+
+def test_mavsdk_finds_an_autopilot_that_joins_a_system_it_knows() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    gcs = _Gcs([f"udpin:127.0.0.1:{port}"])
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+
+            def beat(compid: int, mav_type: int, autopilot: int) -> None:
+                msg = mavlink2.MAVLink_heartbeat_message(mav_type, autopilot, 0, 0, 3, 3)
+                sock.sendto(msg.pack(mavlink2.MAVLink(None, 7, compid)), ("127.0.0.1", port))
+
+            # MAVSDK's new-system callback comes for the camera; none comes for the autopilot.
+            beat(100, mavlink2.MAV_TYPE_CAMERA, mavlink2.MAV_AUTOPILOT_INVALID)
+            assert gcs.system(7, time.monotonic() + 0.3) is None
+            beat(1, mavlink2.MAV_TYPE_FIXED_WING, mavlink2.MAV_AUTOPILOT_PX4)
+            t0 = time.monotonic()
+            assert gcs.system(7, t0 + 5.0) is not None
+            assert time.monotonic() - t0 < 2.0
+    finally:
+        gcs.close()
+
+
+def test_mavsdk_log_is_still_kept_after_a_mavsdk_upload(
+    closing: Callable[[Any], Any], capfd: pytest.CaptureFixture[str]
+) -> None:
+    _, url = connect(closing, 1, "mavsdk")
+    assert_ok(upload_team({1: survey(10)}, [url], via="mavsdk"))
+    MAVSDK_LOG.clear()
+    with pytest.raises(MissionError, match="cannot open link"):
+        upload_team({1: survey(5)}, ["bogus://nowhere"], via="mavsdk")  # MAVSDK logs an error
+    assert "ERROR: Unknown protocol" in MAVSDK_LOG
+    out, err = capfd.readouterr()
+    assert "Unknown protocol" not in out + err  # kept, not printed
+
+
 def test_link_decodes_several_messages_per_datagram_and_split_ones(
     closing: Callable[[Any], Any],
 ) -> None:
@@ -521,3 +619,30 @@ def test_fault_link_dies_mid_upload(closing: Callable[[Any], Any], via: str) -> 
     assert time.monotonic() - t0 < 30
     assert proxy.stats["cut"] > 0
     assert peer.uploads() == 0  # the peer never got the whole mission
+
+
+def test_fault_tcp_vehicle_hangs_up_mid_upload(
+    closing: Callable[[Any], Any], capfd: pytest.CaptureFixture[str]
+) -> None:
+    fake = closing(FakeVehicle(1, tcp=True, hang_up_at=5))
+    t0 = time.monotonic()
+    results = upload_team({1: survey(20)}, [fake.gcs_url])  # gives up after 9 s of silence
+    assert time.monotonic() - t0 < 3.0
+    assert fake.hung_up.is_set()
+    assert not results[0].ok and results[0].link == fake.gcs_url
+    assert results[0].error.startswith(f"link {fake.gcs_url} closed by the vehicle")
+    out, err = capfd.readouterr()
+    assert "TCP socket" not in out + err  # pymavlink's own messages about it
+
+
+@pytest.mark.parametrize("via", VIAS)
+def test_fault_tcp_vehicle_hangs_up_at_once(closing: Callable[[Any], Any], via: str) -> None:
+    server = closing(TcpHangUp())
+    t0 = time.monotonic()
+    results = upload_team({1: survey(10)}, [server.gcs_url], via=via, timeout_s=3.0)
+    assert not results[0].ok and "no heartbeat from sysid 1" in results[0].error
+    assert server.accepted >= 1
+    if via == "mavsdk":
+        return  # MAVSDK reconnects, and waits for a heartbeat until the timeout
+    assert time.monotonic() - t0 < 1.5
+    assert f"link {server.gcs_url} closed by the vehicle" in results[0].error
