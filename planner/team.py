@@ -35,7 +35,11 @@ Beyond the thesis:
   is kept only if its longest real route is shorter (and, for gains under 1 %, the routes no less
   even). Balancing moves then re-cut short routes' cells with longer neighbours the same way,
   kept if the lengths grow more even with no route longer than the longest and the range no
-  wider. `plan_team` keeps the best split it planned: never worse than the initial one.
+  wider. These local steps start from the best split planned, and also from the most promising
+  one (the least half-way between its longest and mean route) if that is another, whose work
+  balanced may beat the best one's. `plan_team` keeps the best split it planned: never worse
+  than the initial one. Routes are planned once per cell and launch pose (vehicles launched
+  together share them).
 
 Cells are single Polygons, exterior counter-clockwise. A cell may enclose holes of the field or be
 notched by holes that a cut passed through. Everything is deterministic: searches are seeded by
@@ -1416,9 +1420,15 @@ class _RouteModel(_Objective):
         self.delta = [0.0] * n
         # the estimate moves in steps of a lane: refining between samples gains little
         self.refine_steps = 0
+        # lane estimates per cell (WKB): re-cuts of an unchanged union recur from step to step
+        self._shapes: dict[bytes, tuple[float, int]] = {}
 
     def shape(self, cell: Polygon) -> tuple:
-        return _lane_pieces(cell, self.spacing, (self.theta,))
+        key = shapely.to_wkb(cell)
+        got = self._shapes.get(key)
+        if got is None:
+            got = self._shapes[key] = _lane_pieces(cell, self.spacing, (self.theta,))
+        return got
 
     def _distance(self, i: int, cell: Polygon) -> float:
         d = 0.5 * _f1(cell, self.starts[i])
@@ -1468,13 +1478,20 @@ class _Routes:
         # the whole field's holes: a cell's lanes must not reach into a neighbouring hole
         whole = shapely.union_all(list(cells))
         self.holes = [Polygon(r) for p in getattr(whole, "geoms", [whole]) for r in p.interiors]
-        self._cache: dict[tuple[int, bytes], Route | None] = {}
+        # keyed by launch and end pose, not by vehicle: vehicles launched together share routes
+        self._cache: dict[tuple, Route | None] = {}
         self.planned = 0
         self.errors: list[str] = []
 
     def route(self, i: int, cell: Polygon) -> tuple[Route | None, bool]:
         """Vehicle i's route over `cell` (None if no lane fits), and whether it is new."""
-        key = (i, shapely.to_wkb(cell))
+        end = self.ends[i]
+        # the same cell from another cut may start its rings elsewhere and differ by vertices
+        # in line or by rounding: compare normal forms on a _SNAP grid
+        shape = shapely.to_wkb(
+            shapely.normalize(shapely.set_precision(shapely.simplify(cell, _SNAP), _SNAP))
+        )
+        key = (tuple(self.starts[i]), None if end is None else tuple(end), shape)
         if key in self._cache:
             return self._cache[key], False
         try:
@@ -1524,9 +1541,15 @@ def _refine(
     k_samples: int,
     search: str,
     deadline: float | None,
+    others: Sequence[tuple[tuple[Polygon, ...], tuple[Route, ...]]] = (),
 ) -> tuple[tuple[Polygon, ...], tuple[Route, ...]]:
-    """Rounds of route-model re-optimisation from `start`, then from the best split so far."""
+    """Rounds of route-model re-optimisation from `start`, then from the best split so far;
+    then the local steps (`_polish`, `_even`) from the best split planned, and from the most
+    promising one (`_promise`; `others` are more planned splits) if that is another: the better
+    result is returned."""
     cells = tuple(start)
+    local = (planner, model, k_samples, deadline)
+    planned = [best, *others]
     for _ in range(rounds):
         if deadline is not None and time.perf_counter() > deadline:
             break
@@ -1541,13 +1564,49 @@ def _refine(
                 model.calibrate(i, cell, route)
             routes.append(route)
         else:
+            planned.append((candidate, tuple(routes)))
             if _better(routes, best[1]):
                 best = (candidate, tuple(routes))
         if all(a.equals_exact(b, 0.0) for a, b in zip(candidate, cells, strict=True)):
             break
         cells = best[0]
-    best = _polish(area, best, planner, model, k_samples, deadline)
-    return _even(area, best, planner, model, k_samples, deadline)
+    got = _even(area, _polish(area, best, planner, model, k_samples, deadline), *local)
+    # ties go to the best split (listed first)
+    top = min([best, *planned], key=lambda s: _promise(s[1]))
+    if top is not best:
+        other = _even(area, _polish(area, top, planner, model, k_samples, deadline), *local)
+        if _better(other[1], got[1]):
+            return other
+    return got
+
+
+def _promise(routes: Sequence[Route]) -> float:
+    """What balancing routes may make of their longest: half-way from it to their mean (the
+    longest cannot get shorter than the mean of the same work)."""
+    lengths = [r.total_length for r in routes]
+    return 0.5 * (max(lengths) + sum(lengths) / len(lengths))
+
+
+def _pair_routes(
+    planner: _Routes,
+    model: _RouteModel,
+    cut: tuple[int, Polygon, int, Polygon],
+    cap: float,
+) -> tuple[Route, Route] | None:
+    """Routes of vehicles i and j over cells ci and cj of `cut` = (i, ci, j, cj), the model
+    fitted to new ones; None if either cannot be planned or is longer than `cap`. Both are
+    planned all the same: a rejected cut's routes still teach the model."""
+    i, ci, j, cj = cut
+    found = []
+    for v, cell in ((i, ci), (j, cj)):
+        route, new = planner.route(v, cell)
+        if route is not None and new:
+            model.calibrate(v, cell, route)
+        found.append(route)
+    ri, rj = found
+    if ri is None or rj is None or max(ri.total_length, rj.total_length) > cap:
+        return None
+    return ri, rj
 
 
 def _polish(
@@ -1565,10 +1624,11 @@ def _polish(
     For the vehicle with the longest route and each of its neighbours (shortest route first),
     the model's `tries` best distinct cuts of the pair are planned; the best is kept if it beats
     the team's routes (`_better`). Repeats until nothing improves or `plans` new routes have
-    been planned.
+    been planned; the pair just re-cut is not tried again next (the same union's candidates).
     """
     cells, routes = best
     budget = planner.planned + plans
+    last: set[int] = set()
     while planner.planned < budget:
         if deadline is not None and time.perf_counter() > deadline:
             break
@@ -1577,18 +1637,15 @@ def _polish(
         team = _Team(area, cells, model, k_samples, deadline)
         improved = False
         for j in sorted(team.neighbours(i), key=lambda v: (lengths[v], v)):
+            if {i, j} == last:
+                continue  # their union was just re-cut at the best of its candidates
             top = None
             for ci, cj in team.recuts(i, j, tries):
-                pair = []
-                for v, cell in ((i, ci), (j, cj)):
-                    route, new = planner.route(v, cell)
-                    if route is not None and new:
-                        model.calibrate(v, cell, route)
-                    pair.append(route)
-                if pair[0] is None or pair[1] is None:
+                pair = _pair_routes(planner, model, (i, ci, j, cj), lengths[i] - _GAIN)
+                if pair is None:
                     continue
                 trial = list(routes)
-                trial[i], trial[j] = pair[0], pair[1]
+                trial[i], trial[j] = pair
                 if _better(trial, routes) and (top is None or _better(trial, top[1])):
                     new_cells = list(cells)
                     new_cells[i], new_cells[j] = ci, cj
@@ -1598,6 +1655,7 @@ def _polish(
             if top is not None:
                 cells, routes = top
                 improved = True
+                last = {i, j}
                 break
             if planner.planned >= budget:
                 break
@@ -1628,10 +1686,12 @@ def _even(
     route (longest first), the pair's re-cuts (`_Team.recuts`) are planned until one lowers the
     lengths' standard deviation (by 0.3 %) with neither a route longer than the team's longest
     nor a wider range; the most even of that pair's is kept. Repeats until nothing evens the
-    routes out or `plans` new routes have been planned.
+    routes out or `plans` new routes have been planned; the pair just re-cut is not tried
+    again next.
     """
     cells, routes = best
     budget = planner.planned + plans
+    last: set[int] = set()
     while planner.planned < budget:
         if deadline is not None and time.perf_counter() > deadline:
             break
@@ -1643,34 +1703,29 @@ def _even(
             (i, j)
             for j in sorted(range(len(cells)), key=lambda v: (lengths[v], v))
             for i in sorted(team.neighbours(j), key=lambda v: (-lengths[v], v))
-            if lengths[i] > lengths[j]
+            if lengths[i] > lengths[j] and {i, j} != last
         ]
         for i, j in pairs:
             for ci, cj in team.recuts(i, j, tries):
-                pair = []
-                for v, cell in ((i, ci), (j, cj)):
-                    route, new = planner.route(v, cell)
-                    if route is not None and new:
-                        model.calibrate(v, cell, route)
-                    pair.append(route)
-                if pair[0] is None or pair[1] is None:
+                pair = _pair_routes(planner, model, (i, ci, j, cj), longest + _GAIN)
+                if pair is None:
                     continue
                 trial = list(routes)
-                trial[i], trial[j] = pair[0], pair[1]
+                trial[i], trial[j] = pair
                 (width, dev), (width0, dev0) = _spread(trial), spread
                 evener = width <= width0 + _GAIN and dev < dev0 - _gain(dev0)
                 kept = top is None or dev < _spread(top[1])[1]
                 if evener and kept and _makespan(trial) <= longest + _GAIN:
                     new_cells = list(cells)
                     new_cells[i], new_cells[j] = ci, cj
-                    top = (tuple(new_cells), tuple(trial))
+                    top = (tuple(new_cells), tuple(trial), {i, j})
                 if planner.planned >= budget:
                     break
             if top is not None or planner.planned >= budget:
                 break
         if top is None:
             break
-        cells, routes = top
+        cells, routes, last = top[0], top[1], top[2]
     return cells, routes
 
 
@@ -1696,8 +1751,9 @@ def refine_by_routes(
     (`_better`: a shorter longest route, and for gains under 1 % routes no less even); the model is
     re-fitted to every route planned, so a rejected round teaches the next. Balancing moves
     (`_even`, at most _EVEN_PLANS new routes) then even the routes out, the longest no longer
-    and the range no wider. `routes` are the cells' routes if already planned. Returns cells and
-    routes per vehicle.
+    and the range no wider. Both local steps run from the best split planned and, if another,
+    from the most promising one (`_refine`). `routes` are the cells' routes if already planned.
+    Returns cells and routes per vehicle.
     """
     _check_search(search, k_samples)
     t0 = time.perf_counter()
@@ -1811,8 +1867,12 @@ def plan_team(
     cells, routes = split.initial_cells, initial_routes
     if reopt and len(starts) > 1:
         found = [planner.route(i, c)[0] for i, c in enumerate(split.cells)]
-        if all(r is not None for r in found) and _better(found, routes):  # type: ignore[arg-type]
-            cells, routes = split.cells, tuple(found)  # type: ignore[arg-type]
+        others = []
+        if all(r is not None for r in found):
+            others = [(split.cells, tuple(found))]
+            if _better(found, routes):  # type: ignore[arg-type]
+                others = [(cells, routes)]
+                cells, routes = split.cells, tuple(found)  # type: ignore[arg-type]
         # The route model is fitted to the better split's routes, and refines that split.
         model = _model(starts, ends_, options.spacing, cells, routes)
         deadline = None if time_budget_s is None else t0 + time_budget_s
@@ -1826,6 +1886,7 @@ def plan_team(
             k_samples,
             search,
             deadline,
+            others,  # type: ignore[arg-type]
         )
     chis = _chis(cells, points, options.spacing, c1, c2)
     fig = _figures(chis, routes)

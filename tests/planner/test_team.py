@@ -21,7 +21,12 @@ from planner.team import (
     ChiTerms,
     TeamPlan,
     TeamSplit,
+    _lane_pieces,
+    _model,
     _Objective,
+    _pair_routes,
+    _promise,
+    _Routes,
     _Team,
     assign,
     assign_matrix,
@@ -393,3 +398,46 @@ def test_team_plan_shares_lanes_where_bands_cannot_balance() -> None:
     assert_partition(field, tp.cells, 2)
     assert tp.makespan_m <= tp.initial["makespan_m"]
     assert tp.balance <= 1.10
+
+
+def test_cell_routes_are_shared_by_vehicles_launched_together() -> None:
+    # The same cell with its ring started elsewhere and a vertex in line added is planned once
+    # for two vehicles launched from the same pose, and again for a vehicle launched elsewhere.
+    cell = orient(box(0, 0, 300, 120), 1.0)
+    again = Polygon([(300, 120), (150, 120), (0, 120), (0, 0), (300, 0)])
+    starts = [(-50.0, -50.0, 0.0), (-50.0, -50.0, 0.0), (400.0, 200.0, 0.0)]
+    planner = _Routes(starts, PlanOptions(30.0, 25.0), [], [None] * 3, [cell])
+    first, new = planner.route(0, cell)
+    assert new and first is not None and planner.planned == 1
+    assert planner.route(1, again) == (first, False)
+    assert planner.planned == 1
+    other, new = planner.route(2, cell)
+    assert new and other is not None and other.start == starts[2]
+    assert planner.planned == 2
+
+
+def test_pair_routes_keep_to_the_cap() -> None:
+    # A pair's cut with a route longer than the cap is rejected, its routes planned all the
+    # same (they teach the model); under the cap both are given.
+    field = orient(box(0, 0, 300, 120), 1.0)
+    cells = (orient(box(0, 0, 150, 120), 1.0), orient(box(150, 0, 300, 120), 1.0))
+    starts = [(-50.0, -50.0, 0.0), (350.0, -50.0, 0.0)]
+    opts = PlanOptions(30.0, 25.0)
+    planner = _Routes(starts, opts, [], [None] * 2, [field])
+    routes = [planner.route(i, c)[0] for i, c in enumerate(cells)]
+    model = _model(starts, [None] * 2, opts.spacing, cells, routes)
+    ci, cj = orient(box(0, 0, 200, 120), 1.0), orient(box(200, 0, 300, 120), 1.0)
+    planned = planner.planned
+    assert _pair_routes(planner, model, (0, ci, 1, cj), 1.0) is None
+    assert planner.planned == planned + 2
+    got = _pair_routes(planner, model, (0, ci, 1, cj), math.inf)
+    assert got is not None and planner.planned == planned + 2
+    assert got[0].start == starts[0] and got[1].start == starts[1]
+    # the model estimates what it was fitted to: the lanes of vehicle 1's last cell
+    assert model.shape(cj) == _lane_pieces(cj, opts.spacing, (model.theta,))
+
+
+def test_promise_is_half_way_from_the_longest_to_the_mean(small_team) -> None:
+    _, _, _, tp = small_team
+    lengths = tp.lengths
+    assert _promise(tp.routes) == pytest.approx(0.5 * (max(lengths) + sum(lengths) / 3))
