@@ -406,7 +406,7 @@ def _despike(xy: np.ndarray) -> np.ndarray:
 
 def _clean(poly: Polygon) -> Polygon | None:
     """`poly` oriented, its rings despiked and slivers of holes dropped; None if degenerate
-    (invalid, empty or pinched)."""
+    (invalid, empty or pinched) or if cleaning would change its area by more than needles do."""
     shell = _despike(np.asarray(poly.exterior.coords)[:-1, :2])
     if len(shell) < 3:
         return None
@@ -418,6 +418,10 @@ def _clean(poly: Polygon) -> Polygon | None:
             holes.append(h)
     out = orient(Polygon(shell, holes), 1.0)
     if not out.is_valid or out.area <= AREA_EPS:
+        return None
+    # Needles and slits are under _SNAP wide: what they take is at most _SNAP times the rings'
+    # length. More means the despiking cascaded into real area (a thin sharp corner): refuse.
+    if abs(out.area - poly.area) > _SNAP * poly.length + AREA_EPS:
         return None
     # A neck narrower than this (a chord clipping a hole's corner) makes two cells of one.
     if shapely.minimum_clearance(out) < LENGTH_EPS:

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 import shapely
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Polygon, box
 from shapely.geometry.polygon import orient
@@ -201,6 +201,8 @@ def starts_around(poly: Polygon, n: int, seed: int) -> list[tuple[float, float]]
     ]
 
 
+# found by this test: despiking a pair's union cascaded into 3059 m² of real area (a gap)
+@example(seed=172, n=11, n_holes=3, vehicles=3, search="dfs")
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     seed=st.integers(0, 2**32 - 1),
