@@ -68,7 +68,8 @@ def main() -> int:
     total = time.perf_counter() - t0
     holes = Polygon(field.interiors[0]) if field.interiors else None
     print(f"layout (decomposition + sweep + baseline): {t_layout:.2f} s, {len(lay.lanes)} lanes")
-    print(f"whole plan: {total:.2f} s (tour {route.metrics.get('runtime_s', 0):.2f} s)")
+    # plan_coverage lays the field out again the same way: the rest is the tour
+    print(f"whole plan: {total:.2f} s (tour and lane clean-up: {total - t_layout:.2f} s)")
     print(f"transects {len(route.transects)}, cells {len(cover.cells)}")
     print(
         f"length {route.total_length / 1000:.1f} km, coverage "
