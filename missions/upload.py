@@ -396,6 +396,9 @@ def load_plans(
 
 def _open(url: str) -> Any:
     kw = dict(source_system=GCS_SYSID, source_component=GCS_COMPID, dialect="common")
+    # A refused tcp: connection is reported at once, by us: pymavlink's retries sleep a second
+    # each and print "Connection refused sleeping" to stdout.
+    kw["retries"] = 0
     try:
         if ":" not in url or url.startswith("/dev/") or url.upper().startswith("COM"):
             # Serial: DEVICE or DEVICE,BAUD (MAVProxy's spelling; a colon would read as UDP).

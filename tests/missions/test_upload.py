@@ -438,6 +438,18 @@ def test_mavsdk_finds_an_autopilot_that_joins_a_system_it_knows() -> None:
         gcs.close()
 
 
+def test_refused_tcp_link_fails_at_once_and_quietly(capfd: pytest.CaptureFixture[str]) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # bound, never listening: a connect is refused
+        with pytest.raises(
+            MissionError, match=rf"cannot open link 'tcp:127.0.0.1:{port}'.*refused"
+        ):
+            upload_team({1: survey(5)}, [f"tcp:127.0.0.1:{port}"])
+    out, err = capfd.readouterr()
+    assert "sleeping" not in out + err  # pymavlink's own retries print and sleep 1 s each
+
+
 def test_mavsdk_log_is_still_kept_after_a_mavsdk_upload(
     closing: Callable[[Any], Any], capfd: pytest.CaptureFixture[str]
 ) -> None:
