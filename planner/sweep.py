@@ -126,12 +126,20 @@ class _Tiling:
     keys: tuple[tuple, ...]
 
 
-def _own_tiling(s_min: float, s_max: float, spacing: float, key: tuple) -> _Tiling:
-    """Lanes flush with both extremes (first/last strip edge on them), spaced at most `spacing`."""
+def _own_tiling(
+    s_min: float, s_max: float, spacing: float, key: tuple, min_gap: float = 0.0
+) -> _Tiling:
+    """Lanes flush with both extremes (first/last strip edge on them), spaced at most `spacing`.
+
+    Lanes that would be closer than `min_gap` (at most `spacing`) are spaced `min_gap` apart
+    instead, centred on the cell: their outer strips then reach past its extremes.
+    """
     w = s_max - s_min
     n = _lane_count(w, spacing)
     if n == 1:
         centres = np.array([(s_min + s_max) / 2.0])
+    elif (w - spacing) / (n - 1) < min_gap:
+        centres = (s_min + s_max) / 2.0 + (np.arange(n) - (n - 1) / 2.0) * min_gap
     else:
         centres = s_min + spacing / 2.0 + np.arange(n) * ((w - spacing) / (n - 1))
     mids = (centres[1:] + centres[:-1]) / 2.0
@@ -148,6 +156,7 @@ def _fitted_tiling(
     key: tuple,
     w_minus: np.ndarray,
     w_plus: np.ndarray,
+    min_gap: float = 0.0,
 ) -> _Tiling:
     """Like `_own_tiling`, with the spare overlap moved to where lanes stop at slanted holes.
 
@@ -155,25 +164,28 @@ def _fitted_tiling(
     unimaged beside its end, h being how far its tile reaches on that side beyond what the
     neighbouring strip covers. `w_minus`/`w_plus` hold those |k|/2 per lane and side. With y
     the part of each gap (and of both ends) beyond half a strip, minimise sum(W * y²) for the
-    fixed total the cell's width leaves: water-filling, y = min(d/2, mu / 2W).
+    fixed total the cell's width leaves: water-filling, y = clip(mu / 2W, low, d/2), low
+    keeping neighbouring lanes `min_gap` apart.
     """
     d = spacing
     w = s_max - s_min
     n = len(w_plus)
     weights = np.concatenate(([w_minus[0]], w_plus[:-1] + w_minus[1:], [w_plus[-1]]))
     total = w - (n - 1) * d / 2.0
-    if n == 1 or total >= (n + 1) * d / 2.0 or not weights.any():
-        return _own_tiling(s_min, s_max, d, key)
+    low = np.full(n + 1, max(0.0, min_gap - d / 2.0))
+    low[[0, -1]] = 0.0
+    if n == 1 or total >= (n + 1) * d / 2.0 or total <= low.sum() or not weights.any():
+        return _own_tiling(s_min, s_max, d, key, min_gap)
     # A little weight everywhere spreads the rest of the slack evenly, as the plain tiling does.
     weights = weights + 1e-6 + 1e-3 * weights.max()
     lo_mu, hi_mu = 0.0, float(weights.max() * d)
     for _ in range(60):
         mu = (lo_mu + hi_mu) / 2.0
-        if np.minimum(d / 2.0, mu / (2.0 * weights)).sum() < total:
+        if np.clip(mu / (2.0 * weights), low, d / 2.0).sum() < total:
             lo_mu = mu
         else:
             hi_mu = mu
-    y = np.minimum(d / 2.0, hi_mu / (2.0 * weights))
+    y = np.clip(hi_mu / (2.0 * weights), low, d / 2.0)
     y *= total / y.sum()
     centres = s_min + y[0] + np.concatenate(([0.0], np.cumsum(d / 2.0 + y[1:-1])))
     mids = (centres[1:] + centres[:-1]) / 2.0
@@ -630,13 +642,15 @@ def _main_lanes(
     spacing: float,
     holes: _Holes,
     fit: bool = True,
+    min_gap: float = 0.0,
 ) -> list[Lane]:
     """Lanes of all cells before patching: tiled, extended to the edges, merged, split at holes.
 
     With `fit`, cells whose lanes merge with no neighbour's get offsets fitted to their holes.
+    A cell's own lanes are at least `min_gap` apart (`sweep`).
     """
     lanes: list[Lane] = []
-    for frame, lines in _main_lines(cells, thetas, spacing, holes, fit):
+    for frame, lines in _main_lines(cells, thetas, spacing, holes, fit, min_gap):
         lanes.extend(_lines_to_lanes(lines, holes, thetas, frame, spacing))
     return lanes
 
@@ -647,9 +661,11 @@ def _main_lines(
     spacing: float,
     holes: _Holes,
     fit: bool = True,
+    min_gap: float = 0.0,
 ) -> list[tuple[float, list[_Line]]]:
     """The lines of the main lanes, per direction group: (frame angle, lines)."""
     d = spacing
+    min_gap = min(min_gap, d)
     out: list[tuple[float, list[_Line]]] = []
     for gi, (frame, members) in enumerate(_group_directions(thetas)):
         edges = holes.edges(frame)
@@ -661,7 +677,7 @@ def _main_lines(
         for j, g in zip(order, phases, strict=True):
             s_min, s_max = ranges[j]
             if g is None:
-                tilings[j] = _own_tiling(s_min, s_max, d, ("own", j))
+                tilings[j] = _own_tiling(s_min, s_max, d, ("own", j), min_gap)
             else:
                 tilings[j] = _grid_tiling(s_min, s_max, d, g, ("grid", gi, g))
         extents = {j: _band_extents(cells_f[j], tilings[j].lo, tilings[j].hi) for j in order}
@@ -675,11 +691,13 @@ def _main_lines(
                     continue
                 s_min, s_max = ranges[j]
                 if tilings[j].keys[0][0] != "own":
-                    tilings[j] = _own_tiling(s_min, s_max, d, ("own", j))
+                    tilings[j] = _own_tiling(s_min, s_max, d, ("own", j), min_gap)
                     extents[j] = _band_extents(cells_f[j], tilings[j].lo, tilings[j].hi)
                 w_minus, w_plus = _hole_weights(tilings[j], extents[j], edges)
                 if w_minus.any() or w_plus.any():
-                    tilings[j] = _fitted_tiling(s_min, s_max, d, ("own", j), w_minus, w_plus)
+                    tilings[j] = _fitted_tiling(
+                        s_min, s_max, d, ("own", j), w_minus, w_plus, min_gap
+                    )
                     extents[j] = _band_extents(cells_f[j], tilings[j].lo, tilings[j].hi)
         lines = {}
         for j in order:
@@ -874,18 +892,23 @@ def sweep(
     *,
     target: float = COVERAGE_TARGET,
     keep_out: BaseGeometry | None = None,
+    min_gap: float = 0.0,
 ) -> tuple[Lane, ...]:
     """Lanes for every cell in its direction, imaging the cells to the edges, never over holes.
 
     `target`: patch lanes are added until this fraction of the cells (holes excluded) is
     imaged (0: none). `keep_out`: areas lanes must not cross either (e.g. no-fly zones; lanes
-    otherwise reach past the field edge by up to their strip's projection).
+    otherwise reach past the field edge by up to their strip's projection). `min_gap`: a
+    cell's lanes are spaced at least this (at most `spacing`), e.g. twice the turn radius so
+    that neighbouring lanes are joined by a half circle, not a loop; a cell whose width would
+    space them closer has its outer strips reach past its extremes instead. Lanes sharing an
+    offset grid with other cells are `spacing` apart.
     """
     if len(cells) != len(thetas):
         raise PlanningError(f"{len(cells)} cells but {len(thetas)} sweep directions")
     _check_spacing(spacing)
     holes = _Holes(field, keep_out)
-    lanes = _main_lanes(cells, thetas, spacing, holes)
+    lanes = _main_lanes(cells, thetas, spacing, holes, min_gap=min_gap)
     if target > 0.0:
         lanes = _patch(field, cells, thetas, spacing, holes, lanes, target)
     return tuple(lanes)
@@ -958,15 +981,17 @@ def single_direction_sweep(
     step_deg: float = 1.0,
     *,
     keep_out: BaseGeometry | None = None,
+    min_gap: float = 0.0,
 ) -> tuple[float, tuple[Lane, ...]]:
     """The baseline: the whole field in one direction, the one flown with fewest lanes.
 
     Directions k * step_deg in [0, 180) are ranked by the lanes flown (pieces after clipping
     to the field and splitting at holes), then total lane length, then angle; the best few
-    are re-ranked with the full sweep (patches included). Returns (theta, lanes).
+    are re-ranked with the full sweep (patches included). Returns (theta, lanes). `min_gap`:
+    as in `sweep`.
     """
     thetas = baseline_directions(field, spacing, step_deg, keep_out=keep_out)
-    best = best_direction(field, spacing, thetas, keep_out=keep_out)
+    best = best_direction(field, spacing, thetas, keep_out=keep_out, min_gap=min_gap)
     assert best is not None
     return best
 
@@ -1003,12 +1028,14 @@ def best_direction(
     *,
     keep_out: BaseGeometry | None = None,
     at_most: int | None = None,
+    min_gap: float = 0.0,
 ) -> tuple[float, tuple[Lane, ...]] | None:
     """Of `thetas`, the one whose full sweep of the whole field flies fewest lanes.
 
     Ties go to less lane length, then the smaller angle. With `at_most`, a direction whose
     main lanes alone are more than that is not swept (patches only add lanes): the answer is
     the same whenever it flies at most `at_most` lanes, and None if no direction can.
+    `min_gap`: as in `sweep`.
     """
     _check_spacing(spacing)
     holes = _Holes(field, keep_out)
@@ -1016,7 +1043,7 @@ def best_direction(
     for theta in thetas:
         if at_most is not None and len(_main_lanes([field], [theta], spacing, holes)) > at_most:
             continue
-        lanes = sweep(field, [field], [theta], spacing, keep_out=keep_out)
+        lanes = sweep(field, [field], [theta], spacing, keep_out=keep_out, min_gap=min_gap)
         cost = _flown_cost(lanes, theta)
         if best is None or cost < best[0]:
             best = (cost, theta, lanes)

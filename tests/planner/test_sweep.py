@@ -116,6 +116,43 @@ def test_slanted_cell_is_covered_to_its_edges_without_patches():
     assert coverage_fraction(trap, lanes, d) > 0.9999
 
 
+def _offsets(lanes) -> list[float]:
+    """Lane offsets across lanes running along x (their y), sorted."""
+    return sorted(round(ln.a[1], 6) for ln in lanes)
+
+
+def test_min_gap_spaces_lanes_for_half_circle_turns_and_keeps_coverage():
+    # Width 460 at d = 60 needs 8 strips; tiled flush with both edges they would be
+    # (460 - 60) / 7 = 57.1 m apart, closer than 2R = 58: every U-turn would be a loop.
+    d, gap = 60.0, 58.0
+    rect = box(0, 0, 1000, 460)
+    plain = _offsets(sweep(rect, [rect], [math.pi / 2], d))
+    assert min(np.diff(plain)) < gap
+    lanes = sweep(rect, [rect], [math.pi / 2], d, min_gap=gap)
+    ys = _offsets(lanes)
+    assert len(ys) == len(plain) == 8
+    assert np.diff(ys) == pytest.approx([gap] * 7)
+    assert (ys[0] + ys[-1]) / 2.0 == pytest.approx(230.0)  # centred: both edges overhang
+    assert ys[0] > 0.0 and ys[-1] < 460.0
+    assert coverage_fraction(rect, lanes, d) > 0.9999
+
+
+def test_min_gap_holds_where_offsets_are_fitted_to_a_slanted_hole():
+    # The hole's slanted edges make the sweep move spare overlap to the lanes stopping there;
+    # the gap floor must hold there too, and the cell stays imaged.
+    d, gap = 60.0, 58.0
+    hole = Polygon([(400, 150), (600, 120), (650, 300), (420, 330)])
+    field = Polygon(box(0, 0, 1000, 460).exterior.coords, [hole.exterior.coords])
+    plain = sorted(set(_offsets(sweep(field, [field], [math.pi / 2], d, target=0.0))))
+    assert min(np.diff(plain)) < gap
+    # The main lanes keep the floor; patch lanes over what the hole leaves come on top.
+    main = sweep(field, [field], [math.pi / 2], d, target=0.0, min_gap=gap)
+    assert min(np.diff(sorted(set(_offsets(main))))) >= gap - 1e-6
+    lanes = sweep(field, [field], [math.pi / 2], d, min_gap=gap)
+    assert over_holes(field, lanes) <= HOLE_TOL
+    assert coverage_fraction(field, lanes, d) >= RULE
+
+
 def test_lanes_are_split_at_a_hole_and_never_cross_it():
     d = 30.0
     field = Polygon(box(0, 0, 900, 600).exterior.coords, [box(300, 200, 500, 350).exterior.coords])
