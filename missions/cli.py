@@ -251,6 +251,7 @@ def _settings_from(
         strategy=args.strategy,
         tour_solver=args.tour_solver,
         min_lane_length=settings.switch_distance_m,
+        bridge=not args.no_bridge,
     )
     return options, settings, None if endurance is None else endurance * 60.0, used
 
@@ -711,6 +712,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="min-turn",
         help="min-turn: minimum-altitude decomposition (or one direction where that flies fewer "
         "lanes); boustrophedon: the whole field in the one direction with fewest lanes",
+    )
+    g.add_argument(
+        "--no-bridge",
+        action="store_true",
+        help="keep every transect inside the field: by default a min-turn lane flies on, "
+        "imaging, across a gap outside the field (a notch, a bay) shorter than the turn it "
+        "saves (lead-in, run-out and a half circle); holes and no-fly zones always split lanes",
     )
     g.add_argument(
         "--tour-solver",

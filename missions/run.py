@@ -239,6 +239,8 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
         "strategy": opts.strategy,
         "lane_spacing_m": round(opts.spacing, 3),
         "turn_radius_m": round(opts.turn_radius, 3),
+        # longest gap outside the field a transect flies across imaging (0: lanes stay inside)
+        "bridge_m": round(opts.lane_rules.bridge, 1),
         "altitude_m": round(settings.altitude_m, 2),
         "trigger_distance_m": round(settings.trigger_distance_m, 3),
         "cells": len(plan.cover.cells),

@@ -8,8 +8,9 @@ partition a coordinate descent gives every cell a direction: its own minimum-alt
 neighbour's for a single cell, a neighbour's, a main edge direction or the baseline's for a
 whole group. Adjacent cells with one direction are swept as one cell, so their lanes run on
 across the cut between them. Layouts are ranked by their main lanes (a cheap count, before
-patches); the best few are swept in full, and the baseline is flown where it still flies fewer
-lanes, so the layout never flies more than the baseline.
+patches); the best few are swept in full, and the best single direction is flown where it
+still flies fewer lanes, so the layout never flies more than the baseline. Every candidate is
+counted with the aircraft's LaneRules: with bridges, a lane across a notch counts once.
 """
 
 from __future__ import annotations
@@ -28,8 +29,10 @@ from planner.decompose import decompositions
 from planner.progress import report
 from planner.sweep import (
     DIRECTION_TOL,
+    PLAIN_RULES,
     Lane,
     LaneCounter,
+    LaneRules,
     baseline_directions,
     best_direction,
     single_direction_sweep,
@@ -77,19 +80,33 @@ def flown(lanes: Sequence[Lane]) -> tuple[int, float]:
     return len(lanes), round(sum(ln.length for ln in lanes), 3)
 
 
-def baseline_layout(field: Polygon, spacing: float, keep_out: BaseGeometry | None) -> Layout:
+def baseline_layout(
+    field: Polygon,
+    spacing: float,
+    keep_out: BaseGeometry | None,
+    rules: LaneRules = PLAIN_RULES,
+) -> Layout:
     """The whole field in the one direction flown with fewest lanes (QGC, Fields2Cover)."""
-    theta, lanes = single_direction_sweep(field, spacing, keep_out=keep_out)
+    theta, lanes = single_direction_sweep(field, spacing, keep_out=keep_out, rules=rules)
     return Layout((field,), lanes, altitude(field, theta))
 
 
-def min_turn_layout(field: Polygon, spacing: float, keep_out: BaseGeometry | None) -> Layout:
-    """The layout of the decompositions' cells that flies fewest lanes, or the baseline."""
-    base_dirs = baseline_directions(field, spacing, keep_out=keep_out)
+def min_turn_layout(
+    field: Polygon,
+    spacing: float,
+    keep_out: BaseGeometry | None,
+    rules: LaneRules = PLAIN_RULES,
+) -> Layout:
+    """The layout of the decompositions' cells that flies fewest lanes, or a single direction.
+
+    `rules` (LaneRules) place the lanes of every candidate, so that the lanes counted are the
+    lanes flown (with `rules.bridge`, pieces across a notch count once).
+    """
+    base_dirs = baseline_directions(field, spacing, keep_out=keep_out, rules=rules)
     mains = main_directions(field, MAIN_DIRECTIONS)
     decs = decompositions(field, directions=mains)
     offered = _distinct([base_dirs[0], *mains])
-    counter = LaneCounter(field, spacing, keep_out)
+    counter = LaneCounter(field, spacing, keep_out, rules=rules)
     vertices = len(field.exterior.coords) + sum(len(r.coords) for r in field.interiors)
     budget = _Budget(WORK_PER_VERTEX * vertices)
     found: dict[tuple, tuple[Cost, tuple[Polygon, ...], tuple[float, ...]]] = {}
@@ -112,14 +129,16 @@ def min_turn_layout(field: Polygon, spacing: float, keep_out: BaseGeometry | Non
                 found[key] = (cost, cells, directions)
     best: Layout | None = None
     for _, cells, directions in sorted(found.values(), key=lambda f: f[0])[:FINALISTS]:
-        lanes = sweep(field, cells, directions, spacing, keep_out=keep_out)
+        lanes = sweep(field, cells, directions, spacing, keep_out=keep_out, rules=rules)
         if best is None or flown(lanes) < flown(best.lanes):
             best = Layout(cells, lanes, decs[0].msa)
     assert best is not None
-    # The baseline's own choice, sweeping only the directions that could fly as few lanes.
-    got = best_direction(field, spacing, base_dirs, keep_out=keep_out, at_most=len(best.lanes))
+    # The best single direction, sweeping only the directions that could fly as few lanes.
+    got = best_direction(
+        field, spacing, base_dirs, keep_out=keep_out, at_most=len(best.lanes), rules=rules
+    )
     if got is not None and flown(got[1]) < flown(best.lanes):
-        return Layout((field,), got[1], altitude(field, got[0]))
+        return Layout((field,), got[1], decs[0].msa)
     return best
 
 

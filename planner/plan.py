@@ -18,7 +18,7 @@ from planner.errors import PlanningError
 from planner.layout import baseline_layout, min_turn_layout
 from planner.path import Pose
 from planner.route import Route
-from planner.sweep import Lane, sweep
+from planner.sweep import Lane, LaneRules, sweep
 from planner.tolerance import LENGTH_EPS
 from planner.tour import plan_route
 
@@ -48,6 +48,10 @@ class PlanOptions:
     # (fast_tsp's random generator cannot be seeded)
     tour_solver: str = "local"
     tour_time_s: float = 1.0  # fast_tsp's budget
+    # min-turn: a lane flies on across a gap outside the field (a notch, a bay) when that is
+    # shorter than the extra transect the gap would cost (LaneRules.bridge); holes and no-fly
+    # zones still split it. The boustrophedon baseline keeps its lanes inside the field.
+    bridge: bool = True
 
     def __post_init__(self) -> None:
         for name in ("spacing", "turn_radius"):
@@ -66,6 +70,21 @@ class PlanOptions:
             raise PlanningError(
                 f"unknown strategy '{self.strategy}' (expected {', '.join(STRATEGIES)})"
             )
+
+    @property
+    def lane_rules(self) -> LaneRules:
+        """How the sweep places lanes for this aircraft.
+
+        Lanes at least 2R apart where the spacing allows (a half circle onto the next lane, not
+        a loop); with `bridge` (min-turn only), gaps bridged up to the lead-in, the run-out and a
+        half circle: the least an extra transect adds to the path.
+        """
+        d, r = self.spacing, self.turn_radius
+        bridge = self.bridge and self.strategy == "min-turn"
+        return LaneRules(
+            min_gap=2.0 * r if d >= 2.0 * r else 0.0,
+            bridge=self.lead_in + self.run_out + math.pi * r if bridge else 0.0,
+        )
 
 
 @dataclass(frozen=True)
@@ -95,7 +114,7 @@ def lanes_for(
     msa = 0.0
     for field in fields:
         base = len(cells)
-        lay = layout(field, options.spacing, keep_out)
+        lay = layout(field, options.spacing, keep_out, options.lane_rules)
         cells.extend(lay.cells)
         msa += lay.msa
         lanes.extend(replace(ln, cell=ln.cell + base) for ln in lay.lanes)

@@ -91,6 +91,34 @@ class Lane:
 # frame
 
 
+@dataclass(frozen=True)
+class LaneRules:
+    """What the aircraft asks of lane placement beyond the spacing (`PlanOptions.lane_rules`).
+
+    min_gap: a cell's neighbouring lanes are at least this far apart (m, at most the spacing):
+      twice the turn radius where the spacing allows, so that the turn onto the next lane is a
+      half circle, not a loop. A cell whose width would space them closer has its outer strips
+      reach past its extremes instead; lanes sharing an offset grid with other cells are
+      `spacing` apart.
+    bridge: collinear pieces of a lane line closer than this (m) are flown as one lane, imaging
+      across the gap (outside the field, or over another cell); holes and keep-out areas still
+      split it. Worth it up to what an extra transect costs: its straight ends and a half turn.
+      Below MERGE_GAP it is MERGE_GAP.
+    """
+
+    min_gap: float = 0.0
+    bridge: float = MERGE_GAP
+
+    @property
+    def gap(self) -> float:
+        """The merge gap along a lane line."""
+        return max(MERGE_GAP, self.bridge)
+
+
+# No gap floor, no bridges: lanes as the geometry alone places them.
+PLAIN_RULES = LaneRules()
+
+
 def _to_frame(geom: BaseGeometry, theta: float) -> BaseGeometry:
     """The geometry in the (s, t) frame of direction theta."""
     c, s = math.cos(theta), math.sin(theta)
@@ -493,9 +521,15 @@ class _Pieces:
 
 
 def _pieces(
-    lines: list[_Line], holes: _Holes, frame: float, spacing: float, nudge: bool = True
+    lines: list[_Line],
+    holes: _Holes,
+    frame: float,
+    spacing: float,
+    nudge: bool = True,
+    gap: float = MERGE_GAP,
 ) -> _Pieces:
-    """Merge each line's intervals into runs, split them at holes, drop tiny pieces."""
+    """Merge each line's intervals closer than `gap` into runs, split them at holes, drop tiny
+    pieces."""
     d = spacing
     rows = [(i, *it) for i, ln in enumerate(lines) for it in ln.items]
     if not rows:
@@ -505,14 +539,14 @@ def _pieces(
     a = a[np.lexsort((a[:, 5], a[:, 4], a[:, 3], a[:, 2], a[:, 1], a[:, 0]))]
     line, t0, t1, s0, s1 = a[:, 0], a[:, 1], a[:, 2], a[:, 4], a[:, 5]
     # Within a line, sorted by start, an item joins the run before it when it starts within
-    # MERGE_GAP of the furthest end so far (after a break that is the run's own end).
+    # `gap` of the furthest end so far (after a break that is the run's own end).
     line_start = np.concatenate(([True], line[1:] != line[:-1]))
     bounds = np.flatnonzero(line_start).tolist() + [len(a)]
     reach = np.concatenate(
         [np.maximum.accumulate(t1[i:j]) for i, j in zip(bounds[:-1], bounds[1:], strict=True)]
     )
     brk = line_start.copy()
-    brk[1:] |= t0[1:] > reach[:-1] + MERGE_GAP
+    brk[1:] |= t0[1:] > reach[:-1] + gap
     first = np.flatnonzero(brk)
     last = np.concatenate((first[1:], [len(a)])) - 1
     r_t0, r_t1 = t0[first], reach[last]
@@ -537,9 +571,10 @@ def _lines_to_lanes(
     frame: float,
     spacing: float,
     nudge: bool = True,
+    gap: float = MERGE_GAP,
 ) -> list[Lane]:
     """Merge each line's intervals, split them at holes, drop tiny pieces: the lanes."""
-    pc = _pieces(lines, holes, frame, spacing, nudge)
+    pc = _pieces(lines, holes, frame, spacing, nudge, gap)
     if len(pc.src) == 0:
         return []
     cells = pc.items[:, 3].astype(int)
@@ -589,11 +624,11 @@ def _gather(
         line.items.append((a, b, cell, s0, s1))
 
 
-def _merging_cells(lines: dict[tuple, _Line]) -> set[int]:
-    """Cells with a lane that merges with another cell's."""
+def _merging_cells(lines: dict[tuple, _Line], gap: float) -> set[int]:
+    """Cells with a lane that merges with another cell's (pieces closer than `gap`)."""
     out: set[int] = set()
     for ln in lines.values():
-        for _, _, who in _merge_intervals(ln.items, MERGE_GAP):
+        for _, _, who in _merge_intervals(ln.items, gap):
             cells = {it[2] for it in who}
             if len(cells) > 1:
                 out |= cells
@@ -601,7 +636,7 @@ def _merging_cells(lines: dict[tuple, _Line]) -> set[int]:
 
 
 def _hole_weights(
-    tiling: _Tiling, extents: _Extents, edges: _HoleEdges
+    tiling: _Tiling, extents: _Extents, edges: _HoleEdges, gap: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """|k|/2 of the triangles left beside lane ends at holes, per lane: (minus side, plus side)."""
     n = len(tiling.centres)
@@ -612,7 +647,7 @@ def _hole_weights(
         per_tile.setdefault(i, []).append((a, b, 0, 0.0, 0.0))
     tiles, lo, hi = [], [], []
     for i, items in sorted(per_tile.items()):
-        for a, b, _ in _merge_intervals(items, MERGE_GAP):
+        for a, b, _ in _merge_intervals(items, gap):
             tiles.append(i)
             lo.append(a)
             hi.append(b)
@@ -642,16 +677,15 @@ def _main_lanes(
     spacing: float,
     holes: _Holes,
     fit: bool = True,
-    min_gap: float = 0.0,
+    rules: LaneRules = PLAIN_RULES,
 ) -> list[Lane]:
     """Lanes of all cells before patching: tiled, extended to the edges, merged, split at holes.
 
     With `fit`, cells whose lanes merge with no neighbour's get offsets fitted to their holes.
-    A cell's own lanes are at least `min_gap` apart (`sweep`).
     """
     lanes: list[Lane] = []
-    for frame, lines in _main_lines(cells, thetas, spacing, holes, fit, min_gap):
-        lanes.extend(_lines_to_lanes(lines, holes, thetas, frame, spacing))
+    for frame, lines in _main_lines(cells, thetas, spacing, holes, fit, rules):
+        lanes.extend(_lines_to_lanes(lines, holes, thetas, frame, spacing, gap=rules.gap))
     return lanes
 
 
@@ -661,11 +695,11 @@ def _main_lines(
     spacing: float,
     holes: _Holes,
     fit: bool = True,
-    min_gap: float = 0.0,
+    rules: LaneRules = PLAIN_RULES,
 ) -> list[tuple[float, list[_Line]]]:
     """The lines of the main lanes, per direction group: (frame angle, lines)."""
     d = spacing
-    min_gap = min(min_gap, d)
+    min_gap = min(rules.min_gap, d)
     out: list[tuple[float, list[_Line]]] = []
     for gi, (frame, members) in enumerate(_group_directions(thetas)):
         edges = holes.edges(frame)
@@ -685,7 +719,7 @@ def _main_lines(
             lines: dict[tuple, _Line] = {}
             for j in order:
                 _gather(lines, frame, j, tilings[j], extents[j])
-            merging = _merging_cells(lines)
+            merging = _merging_cells(lines, rules.gap)
             for j in order:
                 if j in merging:
                     continue
@@ -693,7 +727,7 @@ def _main_lines(
                 if tilings[j].keys[0][0] != "own":
                     tilings[j] = _own_tiling(s_min, s_max, d, ("own", j), min_gap)
                     extents[j] = _band_extents(cells_f[j], tilings[j].lo, tilings[j].hi)
-                w_minus, w_plus = _hole_weights(tilings[j], extents[j], edges)
+                w_minus, w_plus = _hole_weights(tilings[j], extents[j], edges, rules.gap)
                 if w_minus.any() or w_plus.any():
                     tilings[j] = _fitted_tiling(
                         s_min, s_max, d, ("own", j), w_minus, w_plus, min_gap
@@ -892,23 +926,20 @@ def sweep(
     *,
     target: float = COVERAGE_TARGET,
     keep_out: BaseGeometry | None = None,
-    min_gap: float = 0.0,
+    rules: LaneRules = PLAIN_RULES,
 ) -> tuple[Lane, ...]:
     """Lanes for every cell in its direction, imaging the cells to the edges, never over holes.
 
     `target`: patch lanes are added until this fraction of the cells (holes excluded) is
     imaged (0: none). `keep_out`: areas lanes must not cross either (e.g. no-fly zones; lanes
-    otherwise reach past the field edge by up to their strip's projection). `min_gap`: a
-    cell's lanes are spaced at least this (at most `spacing`), e.g. twice the turn radius so
-    that neighbouring lanes are joined by a half circle, not a loop; a cell whose width would
-    space them closer has its outer strips reach past its extremes instead. Lanes sharing an
-    offset grid with other cells are `spacing` apart.
+    otherwise reach past the field edge by up to their strip's projection). `rules`: the
+    aircraft's (LaneRules) for the main lanes; patch lanes keep to the cells.
     """
     if len(cells) != len(thetas):
         raise PlanningError(f"{len(cells)} cells but {len(thetas)} sweep directions")
     _check_spacing(spacing)
     holes = _Holes(field, keep_out)
-    lanes = _main_lanes(cells, thetas, spacing, holes, min_gap=min_gap)
+    lanes = _main_lanes(cells, thetas, spacing, holes, rules=rules)
     if target > 0.0:
         lanes = _patch(field, cells, thetas, spacing, holes, lanes, target)
     return tuple(lanes)
@@ -928,21 +959,25 @@ class LaneCounter:
         keep_out: BaseGeometry | None = None,
         *,
         fit: bool = True,
+        rules: LaneRules = PLAIN_RULES,
     ) -> None:
         _check_spacing(spacing)
         self.spacing = spacing
         self.fit = fit  # False: skip fitting offsets to holes (faster, a lane off at times)
+        self.rules = rules
         self._holes = _Holes(field, keep_out)
 
     def lanes(self, cell: BaseGeometry, theta: float) -> list[Lane]:
         """The main lanes of `cell` alone in direction `theta` (no patches), never over holes."""
-        return _main_lanes([cell], [theta], self.spacing, self._holes, fit=self.fit)
+        return _main_lanes([cell], [theta], self.spacing, self._holes, self.fit, self.rules)
 
     def count(self, cell: BaseGeometry, theta: float) -> tuple[int, float]:
         """How many main lanes `lanes` gives, and their total length (to rounding)."""
         n, length = 0, 0.0
-        for frame, lines in _main_lines([cell], [theta], self.spacing, self._holes, self.fit):
-            pc = _pieces(lines, self._holes, frame, self.spacing)
+        for frame, lines in _main_lines(
+            [cell], [theta], self.spacing, self._holes, self.fit, self.rules
+        ):
+            pc = _pieces(lines, self._holes, frame, self.spacing, gap=self.rules.gap)
             n += len(pc.src)
             length += float((pc.t1 - pc.t0).sum())
         return n, length
@@ -954,12 +989,12 @@ def _flown_cost(lanes: Sequence[Lane], theta: float) -> tuple[int, float, float]
 
 
 def _main_cost(
-    field: Polygon, theta: float, spacing: float, holes: _Holes
+    field: Polygon, theta: float, spacing: float, holes: _Holes, rules: LaneRules
 ) -> tuple[int, float, float]:
     """`_flown_cost` of the field's main lanes (no fitting), without building the lanes."""
     count, lengths = 0, []
-    for frame, lines in _main_lines([field], [theta], spacing, holes, fit=False):
-        pc = _pieces(lines, holes, frame, spacing)
+    for frame, lines in _main_lines([field], [theta], spacing, holes, False, rules):
+        pc = _pieces(lines, holes, frame, spacing, gap=rules.gap)
         count += len(pc.src)
         # The same arithmetic as Lane.length of the lanes `_from_frame` would build.
         c, n = math.cos(frame), math.sin(frame)
@@ -981,17 +1016,17 @@ def single_direction_sweep(
     step_deg: float = 1.0,
     *,
     keep_out: BaseGeometry | None = None,
-    min_gap: float = 0.0,
+    rules: LaneRules = PLAIN_RULES,
 ) -> tuple[float, tuple[Lane, ...]]:
     """The baseline: the whole field in one direction, the one flown with fewest lanes.
 
     Directions k * step_deg in [0, 180) are ranked by the lanes flown (pieces after clipping
     to the field and splitting at holes), then total lane length, then angle; the best few
-    are re-ranked with the full sweep (patches included). Returns (theta, lanes). `min_gap`:
-    as in `sweep`.
+    are re-ranked with the full sweep (patches included). Returns (theta, lanes). `rules`: as
+    in `sweep`.
     """
-    thetas = baseline_directions(field, spacing, step_deg, keep_out=keep_out)
-    best = best_direction(field, spacing, thetas, keep_out=keep_out, min_gap=min_gap)
+    thetas = baseline_directions(field, spacing, step_deg, keep_out=keep_out, rules=rules)
+    best = best_direction(field, spacing, thetas, keep_out=keep_out, rules=rules)
     assert best is not None
     return best
 
@@ -1002,6 +1037,7 @@ def baseline_directions(
     step_deg: float = 1.0,
     *,
     keep_out: BaseGeometry | None = None,
+    rules: LaneRules = PLAIN_RULES,
 ) -> tuple[float, ...]:
     """The directions the baseline re-ranks with the full sweep, best main-lane count first.
 
@@ -1016,7 +1052,7 @@ def baseline_directions(
     ranked = []
     for k in range(n):
         theta = math.radians(k * step_deg)
-        ranked.append(_main_cost(field, theta, spacing, holes))
+        ranked.append(_main_cost(field, theta, spacing, holes, rules))
     ranked.sort()
     return tuple(theta for _, _, theta in ranked[:_BASELINE_RERANK])
 
@@ -1028,22 +1064,25 @@ def best_direction(
     *,
     keep_out: BaseGeometry | None = None,
     at_most: int | None = None,
-    min_gap: float = 0.0,
+    rules: LaneRules = PLAIN_RULES,
 ) -> tuple[float, tuple[Lane, ...]] | None:
     """Of `thetas`, the one whose full sweep of the whole field flies fewest lanes.
 
     Ties go to less lane length, then the smaller angle. With `at_most`, a direction whose
     main lanes alone are more than that is not swept (patches only add lanes): the answer is
     the same whenever it flies at most `at_most` lanes, and None if no direction can.
-    `min_gap`: as in `sweep`.
+    `rules`: as in `sweep`.
     """
     _check_spacing(spacing)
     holes = _Holes(field, keep_out)
     best: tuple[tuple[int, float, float], float, tuple[Lane, ...]] | None = None
     for theta in thetas:
-        if at_most is not None and len(_main_lanes([field], [theta], spacing, holes)) > at_most:
+        main = (
+            None if at_most is None else _main_lanes([field], [theta], spacing, holes, rules=rules)
+        )
+        if main is not None and len(main) > at_most:
             continue
-        lanes = sweep(field, [field], [theta], spacing, keep_out=keep_out, min_gap=min_gap)
+        lanes = sweep(field, [field], [theta], spacing, keep_out=keep_out, rules=rules)
         cost = _flown_cost(lanes, theta)
         if best is None or cost < best[0]:
             best = (cost, theta, lanes)

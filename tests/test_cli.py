@@ -69,6 +69,21 @@ def test_plan_writes_every_file(tmp_path):
     assert info == json.loads((out / "summary.json").read_text())
 
 
+def test_no_bridge_keeps_transects_inside_the_field(tmp_path):
+    # The spiral's inner channel (outside the field) is narrow enough to fly across.
+    flown = {}
+    for extra in ([], ["--no-bridge"]):
+        out = tmp_path / ("clipped" if extra else "bridged")
+        r = run("plan", DATA / "thesis-spiral.geojson", "-o", out, "--json", "--quiet", *extra)
+        assert r.returncode == 0, r.stderr
+        flown[bool(extra)] = json.loads(r.stdout)
+    bridged, clipped = flown[False], flown[True]
+    assert clipped["bridge_m"] == 0.0 and bridged["bridge_m"] > 0.0
+    assert bridged["vehicles"][0]["transects"] < clipped["vehicles"][0]["transects"]
+    assert min(bridged["coverage_fraction"], clipped["coverage_fraction"]) >= 0.995
+    assert bridged["hole_imaging_m"] == clipped["hole_imaging_m"] == 0.0
+
+
 BAD_PLAN = {
     "negative spacing": (["--spacing", "-5"], "argument --spacing: must be a number > 0, got -5"),
     "zero turn radius": (["--turn-radius", "0"], "argument --turn-radius: must be a number > 0"),

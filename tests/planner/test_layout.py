@@ -18,6 +18,7 @@ from geo.read import load
 from planner.coverage import coverage_fraction, length_over
 from planner.decompose import decompose, decompositions
 from planner.layout import Layout, baseline_layout, flown, main_directions, min_turn_layout
+from planner.plan import PlanOptions, plan_coverage
 from planner.sweep import LaneCounter, baseline_directions, best_direction, single_direction_sweep
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -218,3 +219,28 @@ def test_best_direction_skips_only_directions_that_cannot_fly_few_enough():
     assert (theta, lanes) == single_direction_sweep(field, d)
     assert best_direction(field, d, thetas, at_most=len(lanes)) == (theta, lanes)
     assert best_direction(field, d, thetas, at_most=len(lanes) - 1) is None
+
+
+def test_bridging_layout_flies_a_comb_across_its_notches_with_fewer_lanes_and_path():
+    # A comb of four teeth 200 m wide and 300 m long with 60 m gaps between them: clipped to
+    # the field every lane across the teeth is four transects; bridged, one.
+    teeth = [box(x, 200, x + 200, 500) for x in (0, 260, 520, 780)]
+    field = orient(unary_union([box(0, 0, 980, 200), *teeth]))
+    opts = PlanOptions(40.0, 30.0)
+    assert opts.lane_rules.bridge == pytest.approx(60.0 + math.pi * 30.0)
+    assert PlanOptions(40.0, 30.0, bridge=False).lane_rules.bridge == 0.0
+    assert PlanOptions(40.0, 30.0, strategy="boustrophedon").lane_rules.bridge == 0.0
+    bridged = min_turn_layout(field, 40.0, None, opts.lane_rules)
+    clipped = min_turn_layout(field, 40.0, None, PlanOptions(40.0, 30.0, bridge=False).lane_rules)
+    assert_flyable(field, bridged, 40.0)
+    assert len(bridged.lanes) < len(clipped.lanes)
+    start = (-300.0, -300.0, 0.0)
+    ours = plan_coverage([field], start, opts)[1]
+    kept_in = plan_coverage([field], start, PlanOptions(40.0, 30.0, bridge=False))[1]
+    assert len(ours.transects) < len(kept_in.transects)
+    assert ours.total_length < kept_in.total_length
+
+
+def test_lane_rules_keep_lanes_two_radii_apart_only_where_the_spacing_allows():
+    assert PlanOptions(60.0, 28.0).lane_rules.min_gap == 56.0
+    assert PlanOptions(50.0, 40.0).lane_rules.min_gap == 0.0  # d < 2R: the tour skips lanes

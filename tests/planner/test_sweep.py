@@ -18,7 +18,7 @@ from shapely.ops import unary_union
 from geo.frame import LocalFrame
 from planner.coverage import coverage_fraction, lane_footprint, lane_segments, length_over
 from planner.errors import PlanningError
-from planner.sweep import Lane, single_direction_sweep, sweep
+from planner.sweep import Lane, LaneRules, single_direction_sweep, sweep
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 RULE = 0.995  # DESIGN.md: imaged legs widened by d/2 cover >= 99.5 % of the field
@@ -128,7 +128,7 @@ def test_min_gap_spaces_lanes_for_half_circle_turns_and_keeps_coverage():
     rect = box(0, 0, 1000, 460)
     plain = _offsets(sweep(rect, [rect], [math.pi / 2], d))
     assert min(np.diff(plain)) < gap
-    lanes = sweep(rect, [rect], [math.pi / 2], d, min_gap=gap)
+    lanes = sweep(rect, [rect], [math.pi / 2], d, rules=LaneRules(min_gap=gap))
     ys = _offsets(lanes)
     assert len(ys) == len(plain) == 8
     assert np.diff(ys) == pytest.approx([gap] * 7)
@@ -146,11 +146,42 @@ def test_min_gap_holds_where_offsets_are_fitted_to_a_slanted_hole():
     plain = sorted(set(_offsets(sweep(field, [field], [math.pi / 2], d, target=0.0))))
     assert min(np.diff(plain)) < gap
     # The main lanes keep the floor; patch lanes over what the hole leaves come on top.
-    main = sweep(field, [field], [math.pi / 2], d, target=0.0, min_gap=gap)
+    main = sweep(field, [field], [math.pi / 2], d, target=0.0, rules=LaneRules(min_gap=gap))
     assert min(np.diff(sorted(set(_offsets(main))))) >= gap - 1e-6
-    lanes = sweep(field, [field], [math.pi / 2], d, min_gap=gap)
+    lanes = sweep(field, [field], [math.pi / 2], d, rules=LaneRules(min_gap=gap))
     assert over_holes(field, lanes) <= HOLE_TOL
     assert coverage_fraction(field, lanes, d) >= RULE
+
+
+def _u_field(notch_width: float, hole: Polygon | None = None) -> Polygon:
+    """A 600 x 400 field with a notch from the top, `notch_width` wide and 250 deep."""
+    lo, hi = 300.0 - notch_width / 2.0, 300.0 + notch_width / 2.0
+    outline = [(0, 0), (600, 0), (600, 400), (hi, 400), (hi, 150), (lo, 150), (lo, 400), (0, 400)]
+    return Polygon(outline, [] if hole is None else [hole.exterior.coords])
+
+
+def test_bridge_flies_lanes_across_a_narrow_notch_and_not_across_a_hole_or_a_wide_one():
+    d = 40.0
+    rules = LaneRules(bridge=150.0)
+    lanes_across = [math.pi / 2]  # lanes along x, across the notch
+    field = _u_field(100.0)
+    clipped = sweep(field, [field], lanes_across, d, target=0.0)
+    bridged = sweep(field, [field], lanes_across, d, target=0.0, rules=rules)
+    # 10 strips; the 6 above the notch's bottom come in two pieces unless bridged.
+    assert len(clipped) == 16 and len(bridged) == 10
+    assert coverage_fraction(field, bridged, d) > 0.9999
+    # a notch wider than the bridge splits lanes as before
+    wide = _u_field(200.0)
+    assert len(sweep(wide, [wide], lanes_across, d, target=0.0, rules=rules)) == 16
+    # a hole in a bridged span still splits its lanes, and nothing is imaged over it
+    hole = box(100, 250, 180, 330)
+    holed = _u_field(100.0, hole)
+    lanes = sweep(holed, [holed], lanes_across, d, rules=rules)
+    assert over_holes(holed, lanes) <= HOLE_TOL
+    beside = [ln for ln in lanes if 250 < ln.a[1] < 330 and ln.length > 300]
+    assert beside  # right of the hole, across the notch: one lane each
+    assert all(min(ln.a[0], ln.b[0]) >= 180 and max(ln.a[0], ln.b[0]) >= 590 for ln in beside)
+    assert coverage_fraction(holed, lanes, d) >= RULE
 
 
 def test_lanes_are_split_at_a_hole_and_never_cross_it():
