@@ -59,10 +59,10 @@ def main() -> int:
     a = ap.parse_args()
     field = large_field(a.holes)
     print(f"field {field.area / 1e4:.0f} ha, {len(field.interiors)} holes, spacing {a.spacing} m")
-    t0 = time.perf_counter()
-    lay = min_turn_layout(field, a.spacing, None)
-    t_layout = time.perf_counter() - t0
     opts = PlanOptions(a.spacing, a.radius, tour_solver=a.solver, min_lane_length=25.0)
+    t0 = time.perf_counter()
+    lay = min_turn_layout(field, a.spacing, None, opts.lane_rules)
+    t_layout = time.perf_counter() - t0
     t0 = time.perf_counter()
     cover, route = plan_coverage([field], (-400.0, -400.0, 0.0), opts)
     total = time.perf_counter() - t0
