@@ -4,7 +4,9 @@
 
 Prints per field: transects (lanes as flown), path length, coverage, MSA, runtime, for both
 strategies, the ratio ours / baseline, and for AC300 / VM25 fields our MSA against Agarwal &
-Akella's published final decompositions (anchors.csv beside the fields).
+Akella's published final decompositions (anchors.csv beside the fields). The baseline keeps its
+lanes inside the field; ours fly across gaps outside it where that saves a transect
+(PlanOptions.bridge); "nobr" is ours with --no-bridge, every transect inside the field too.
 
 Then issue #3's bar "path length on convex fields within 1.25x of (area / d + the Dubins lower
 bound of the turns)", on the convex fields: the bench fields whose field polygon is convex (its
@@ -144,12 +146,18 @@ def run_job(name: str, fields: list[Polygon], nofly: tuple | list, props: dict) 
     minx, miny = fields[0].bounds[:2]
     start = (minx - 100.0, miny - 100.0, 0.0)
     row: dict = {"field": name}
-    for strategy in ("min-turn", "boustrophedon"):
-        opts = PlanOptions(props["lane_spacing_m"], props["turn_radius_m"], strategy=strategy)
+    for variant in ("min-turn", "boustrophedon", "min-turn-no-bridge"):
+        strategy = variant.removesuffix("-no-bridge")
+        opts = PlanOptions(
+            props["lane_spacing_m"],
+            props["turn_radius_m"],
+            strategy=strategy,
+            bridge=not variant.endswith("-no-bridge"),
+        )
         t0 = time.perf_counter()
         cover, route = plan_coverage(fields, start, opts, nofly=nofly)
         m = route.metrics
-        row[strategy] = {
+        row[variant] = {
             "transects": len(route.transects),
             "cells": len(cover.cells),
             "msa_m": round(cover.msa, 1),
@@ -158,9 +166,12 @@ def run_job(name: str, fields: list[Polygon], nofly: tuple | list, props: dict) 
             "over_holes_m": round(m["lane_length_over_holes_m"], 3),
             "runtime_s": round(time.perf_counter() - t0, 3),
         }
-        if strategy == "min-turn" and is_convex(fields, nofly):
+        if variant == "min-turn" and is_convex(fields, nofly):
             row["path_bound"] = path_bound(fields[0], opts, route)
     row["ratio"] = row["min-turn"]["transects"] / row["boustrophedon"]["transects"]
+    row["ratio_no_bridge"] = (
+        row["min-turn-no-bridge"]["transects"] / row["boustrophedon"]["transects"]
+    )
     return row
 
 
@@ -254,7 +265,7 @@ def main() -> int:
         paths = [p for p in paths if is_convex(list((job := load([p])).fields), job.nofly)]
     rows = [run_field(p) for p in paths]
     head = (
-        f"{'field':34} {'ours':>5} {'base':>5} {'ratio':>6} {'cov':>7} {'bcov':>7} "
+        f"{'field':34} {'ours':>5} {'base':>5} {'ratio':>6} {'nobr':>5} {'cov':>7} {'bcov':>7} "
         f"{'len km':>7} {'blen km':>7} {'cells':>5} {'t s':>6} {'bt s':>6} {'msa/AA':>7}"
     )
     print(head)
@@ -264,13 +275,14 @@ def main() -> int:
         r["msa_vs_anchor"] = o["msa_m"] / aa if aa else None
         print(
             f"{r['field']:34} {o['transects']:5d} {b['transects']:5d} {r['ratio']:6.3f} "
+            f"{r['min-turn-no-bridge']['transects']:5d} "
             f"{o['coverage']:7.4f} {b['coverage']:7.4f} {o['length_m'] / 1000:7.2f} "
             f"{b['length_m'] / 1000:7.2f} {o['cells']:5d} {o['runtime_s']:6.2f} "
             f"{b['runtime_s']:6.2f} " + (f"{r['msa_vs_anchor']:7.3f}" if aa else f"{'':>7}")
         )
 
-    def mean_ratio(prefixes: tuple[str, ...]) -> float:
-        sel = [r["ratio"] for r in rows if r["field"].startswith(prefixes)]
+    def mean_ratio(prefixes: tuple[str, ...], key: str = "ratio") -> float:
+        sel = [r[key] for r in rows if r["field"].startswith(prefixes)]
         return statistics.mean(sel) if sel else float("nan")
 
     msa = [r["msa_vs_anchor"] for r in rows if r.get("msa_vs_anchor")]
@@ -278,6 +290,11 @@ def main() -> int:
     print(f"transects ours/baseline, thesis+vm25 mean: {mean_ratio(('thesis', 'vm25')):.3f}")
     print(f"transects ours/baseline, ac300 mean:       {mean_ratio(('ac300',)):.3f}")
     print(f"transects ours/baseline, farm mean:        {mean_ratio(('farm',)):.3f}")
+    nobr = {k: mean_ratio(k, "ratio_no_bridge") for k in (("thesis", "vm25"), ("ac300",))}
+    print(
+        "with --no-bridge (transects inside the field, 'nobr'): thesis+vm25 "
+        f"{nobr[('thesis', 'vm25')]:.3f}, ac300 {nobr[('ac300',)]:.3f}"
+    )
     print(f"worst ratio: {max(r['ratio'] for r in rows):.3f}")
     print(f"min coverage ours: {min(r['min-turn']['coverage'] for r in rows):.4f}")
     print(f"lane length over holes, max: {max(r['min-turn']['over_holes_m'] for r in rows)} m")
