@@ -26,7 +26,7 @@ from planner.path import Pose
 from planner.plan import Coverage, PlanOptions, plan_coverage
 from planner.progress import report
 from planner.route import Route
-from planner.team import plan_team
+from planner.team import cell_options, plan_team
 
 
 @dataclass(frozen=True)
@@ -193,6 +193,8 @@ def _check_endurance(plan: JobPlan, endurance_s: float) -> None:
 def summary(plan: JobPlan, used: dict | None = None) -> dict:
     """summary.json: the job's figures and one entry per vehicle."""
     settings, opts = plan.settings, plan.options
+    # what the routes were planned with: a team's cells without bridges
+    lane_rules = (cell_options(opts) if len(plan.vehicles) > 1 else opts).lane_rules
     vehicles = []
     for v, checked in zip(plan.vehicles, _per_vehicle(plan), strict=True):
         length = sum(m["path_length_m"] for m in checked)
@@ -240,7 +242,7 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
         "lane_spacing_m": round(opts.spacing, 3),
         "turn_radius_m": round(opts.turn_radius, 3),
         # longest gap outside the field a transect flies across imaging (0: lanes stay inside)
-        "bridge_m": round(opts.lane_rules.bridge, 1),
+        "bridge_m": round(lane_rules.bridge, 1),
         "altitude_m": round(settings.altitude_m, 2),
         "trigger_distance_m": round(settings.trigger_distance_m, 3),
         "cells": len(plan.cover.cells),

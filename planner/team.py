@@ -37,9 +37,14 @@ Beyond the thesis:
   kept if the lengths grow more even with no route longer than the longest and the range no
   wider. These local steps start from the best split planned, and also from the most promising
   one (the least half-way between its longest and mean route) if that is another, whose work
-  balanced may beat the best one's. `plan_team` keeps the best split it planned: never worse
-  than the initial one. Routes are planned once per cell and launch pose (vehicles launched
-  together share them).
+  balanced may beat the best one's. Unless the routes are then even to within 4 % (longest /
+  mean), further rounds of both steps (`_settle`) follow from the better result, each with the
+  model fitted to the current routes, more lane-share cuts (also in strips where a band cut
+  would leave a piece in parts) and a rejected cut's second route left unplanned: balancing
+  moves carry work along chains of cells a step at a time (a -> b, then b -> c) and the
+  longest route's cell then sheds work to the cells they evened out. `plan_team` keeps the
+  best split it planned: never worse than the initial one. Routes are planned once per cell
+  and launch pose (vehicles launched together share them).
 
 Cells are single Polygons, exterior counter-clockwise. A cell may enclose holes of the field or be
 notched by holes that a cut passed through. Everything is deterministic: searches are seeded by
@@ -54,7 +59,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import shapely
@@ -116,6 +121,13 @@ _POLISH_TRIES = 2
 _POLISH_PLANS = 8
 # Then balancing moves narrowing the range of route lengths: at most this many new routes.
 _EVEN_PLANS = 6
+# Then further rounds of both (`_settle`): at most this many new routes, the balancing moves of a
+# round at most _SETTLE_EVEN_PLANS, with this many lane-share cuts per pair; rounds stop once
+# the longest route is within _EVEN_ENOUGH of the mean (it could gain no more than that).
+_SETTLE_PLANS = 30
+_SETTLE_EVEN_PLANS = 12
+_SETTLE_SHARES = 2
+_EVEN_ENOUGH = 0.04
 # Positions sampled along the lanes for the step of a lane-share cut.
 _SHARE_SAMPLES = 16
 # Candidate cuts leaving areas within this fraction of the pair's to cell i are one candidate.
@@ -816,6 +828,7 @@ class _Team:
         objective: _Objective,
         k_samples: int,
         deadline: float | None = None,
+        loose_shares: bool = False,
     ) -> None:
         self.area = area
         shapely.prepare(self.area)
@@ -828,6 +841,8 @@ class _Team:
         self._failed: set[tuple[int, int, int, int]] = set()
         self._shared: dict[tuple[int, int, int, int], object] = {}
         self.accepted = 0
+        # lane-share cuts also in strips whose bounding band cuts leave a piece in parts
+        self.loose_shares = loose_shares
 
     def out_of_time(self) -> bool:
         return self.deadline is not None and time.perf_counter() > self.deadline
@@ -968,13 +983,13 @@ class _Team:
                 break
         return out
 
-    def recuts(self, i: int, j: int, m: int) -> list[tuple[Polygon, Polygon]]:
-        """The m best distinct re-cuts of cells i and j and their best lane-share cut, leaving
-        out those that keep (nearly) the current cut."""
+    def recuts(self, i: int, j: int, m: int, shares: int = 1) -> list[tuple[Polygon, Polygon]]:
+        """The m best distinct re-cuts of cells i and j and their `shares` best lane-share
+        cuts, leaving out those that keep (nearly) the current cut."""
         total = self.cells[i].area + self.cells[j].area
         return [
             (ci, cj)
-            for ci, cj in self.candidates(i, j, m) + self.shares(i, j, 1)
+            for ci, cj in self.candidates(i, j, m) + self.shares(i, j, shares)
             if abs(ci.area - self.cells[i].area) >= _DISTINCT * total
         ]
 
@@ -1051,10 +1066,10 @@ class _Team:
             # the band cuts either side of the strip, an empty or whole piece at the extremes
             d0 = bands[k] if k >= 0 else [-math.inf, math.inf]
             d1 = bands[k + 1] if k + 1 < len(lines) else [math.inf, -math.inf]
-            if d0 is None or d1 is None:
+            if (d0 is None or d1 is None) and not self.loose_shares:
                 continue
             for side in (0, 1):
-                if d0[side] * d1[side] > 0.0:
+                if d0 is not None and d1 is not None and d0[side] * d1[side] > 0.0:
                     continue  # the costs do not cross over in this strip
                 for x in (a_lo + (np.arange(samples) + 0.5) / samples * (a_hi - a_lo)).tolist():
                     for left in (True, False):
@@ -1467,6 +1482,16 @@ class _RouteModel(_Objective):
         return [(a, b) for t in offsets.tolist() for a, b, _ in cutter.line_chords(normal, t)]
 
 
+def cell_options(options: PlanOptions) -> PlanOptions:
+    """The planner options a team cell's route is planned with: no bridges.
+
+    A gap outside a team cell is mostly a neighbouring vehicle's cell: a lane bridging it would
+    image that vehicle's work again and fly over it (on farm-150 with 4 vehicles bridged cell
+    routes came out 2 % longer and took twice the planning).
+    """
+    return replace(options, bridge=False)
+
+
 class _Routes:
     """Single-vehicle routes of cells per vehicle, each cell planned once."""
 
@@ -1478,7 +1503,8 @@ class _Routes:
         ends: Sequence[Pose | None],
         cells: Sequence[Polygon],
     ) -> None:
-        self.starts, self.options, self.nofly, self.ends = starts, options, nofly, ends
+        self.starts, self.nofly, self.ends = starts, nofly, ends
+        self.options = cell_options(options)
         # the whole field's holes: a cell's lanes must not reach into a neighbouring hole
         whole = shapely.union_all(list(cells))
         self.holes = [Polygon(r) for p in getattr(whole, "geoms", [whole]) for r in p.interiors]
@@ -1549,8 +1575,8 @@ def _refine(
 ) -> tuple[tuple[Polygon, ...], tuple[Route, ...]]:
     """Rounds of route-model re-optimisation from `start`, then from the best split so far;
     then the local steps (`_polish`, `_even`) from the best split planned, and from the most
-    promising one (`_promise`; `others` are more planned splits) if that is another: the better
-    result is returned."""
+    promising one (`_promise`; `others` are more planned splits) if that is another; then
+    further rounds of both (`_settle`) from the better result, which is returned."""
     cells = tuple(start)
     local = (planner, model, k_samples, deadline)
     planned = [best, *others]
@@ -1580,8 +1606,8 @@ def _refine(
     if top is not best:
         other = _even(area, _polish(area, top, planner, model, k_samples, deadline), *local)
         if _better(other[1], got[1]):
-            return other
-    return got
+            got = other
+    return _settle(area, got, *local)
 
 
 def _promise(routes: Sequence[Route]) -> float:
@@ -1596,18 +1622,26 @@ def _pair_routes(
     model: _RouteModel,
     cut: tuple[int, Polygon, int, Polygon],
     cap: float,
+    lazy: bool = False,
 ) -> tuple[Route, Route] | None:
     """Routes of vehicles i and j over cells ci and cj of `cut` = (i, ci, j, cj), the model
     fitted to new ones; None if either cannot be planned or is longer than `cap`. Both are
-    planned all the same: a rejected cut's routes still teach the model."""
+    planned all the same (a rejected cut's routes still teach the model), unless `lazy`: then
+    the cell the model rates costlier is planned first, and the other not if that one is
+    rejected (half the planning of a rejected cut)."""
     i, ci, j, cj = cut
-    found = []
-    for v, cell in ((i, ci), (j, cj)):
+    found: dict[int, Route | None] = {}
+    order = [(i, ci), (j, cj)]
+    if lazy and model.cost(j, cj) > model.cost(i, ci):
+        order.reverse()
+    for v, cell in order:
         route, new = planner.route(v, cell)
         if route is not None and new:
             model.calibrate(v, cell, route)
-        found.append(route)
-    ri, rj = found
+        found[v] = route
+        if lazy and (route is None or route.total_length > cap):
+            return None
+    ri, rj = found[i], found[j]
     if ri is None or rj is None or max(ri.total_length, rj.total_length) > cap:
         return None
     return ri, rj
@@ -1621,7 +1655,9 @@ def _polish(
     k_samples: int,
     deadline: float | None,
     tries: int = _POLISH_TRIES,
+    shares: int = 1,
     plans: int = _POLISH_PLANS,
+    wide: bool = False,
 ) -> tuple[tuple[Polygon, ...], tuple[Route, ...]]:
     """The local real-route step: re-cut the longest route's cell with a neighbour.
 
@@ -1629,6 +1665,7 @@ def _polish(
     the model's `tries` best distinct cuts of the pair are planned; the best is kept if it beats
     the team's routes (`_better`). Repeats until nothing improves or `plans` new routes have
     been planned; the pair just re-cut is not tried again next (the same union's candidates).
+    `shares` lane-share cuts are tried per pair besides; `wide` as in `_settle`.
     """
     cells, routes = best
     budget = planner.planned + plans
@@ -1638,14 +1675,14 @@ def _polish(
             break
         lengths = [r.total_length for r in routes]
         i = max(range(len(cells)), key=lambda v: (lengths[v], -v))
-        team = _Team(area, cells, model, k_samples, deadline)
+        team = _Team(area, cells, model, k_samples, deadline, loose_shares=wide)
         improved = False
         for j in sorted(team.neighbours(i), key=lambda v: (lengths[v], v)):
             if {i, j} == last:
                 continue  # their union was just re-cut at the best of its candidates
             top = None
-            for ci, cj in team.recuts(i, j, tries):
-                pair = _pair_routes(planner, model, (i, ci, j, cj), lengths[i] - _GAIN)
+            for ci, cj in team.recuts(i, j, tries, shares):
+                pair = _pair_routes(planner, model, (i, ci, j, cj), lengths[i] - _GAIN, wide)
                 if pair is None:
                     continue
                 trial = list(routes)
@@ -1682,7 +1719,9 @@ def _even(
     k_samples: int,
     deadline: float | None,
     tries: int = _POLISH_TRIES,
+    shares: int = 1,
     plans: int = _EVEN_PLANS,
+    wide: bool = False,
 ) -> tuple[tuple[Polygon, ...], tuple[Route, ...]]:
     """Balancing moves: even out the route lengths, the longest no longer, the range no wider.
 
@@ -1691,7 +1730,7 @@ def _even(
     lengths' standard deviation (by 0.3 %) with neither a route longer than the team's longest
     nor a wider range; the most even of that pair's is kept. Repeats until nothing evens the
     routes out or `plans` new routes have been planned; the pair just re-cut is not tried
-    again next.
+    again next. `shares` and `wide` as in `_polish`.
     """
     cells, routes = best
     budget = planner.planned + plans
@@ -1701,7 +1740,7 @@ def _even(
             break
         lengths = [r.total_length for r in routes]
         longest, spread = max(lengths), _spread(routes)
-        team = _Team(area, cells, model, k_samples, deadline)
+        team = _Team(area, cells, model, k_samples, deadline, loose_shares=wide)
         top = None
         pairs = [
             (i, j)
@@ -1709,9 +1748,12 @@ def _even(
             for i in sorted(team.neighbours(j), key=lambda v: (-lengths[v], v))
             if lengths[i] > lengths[j] and {i, j} != last
         ]
+        if wide:
+            # the longest route's pairs last: `_polish` has just tried their cuts
+            pairs.sort(key=lambda p: lengths[p[0]] >= longest)
         for i, j in pairs:
-            for ci, cj in team.recuts(i, j, tries):
-                pair = _pair_routes(planner, model, (i, ci, j, cj), longest + _GAIN)
+            for ci, cj in team.recuts(i, j, tries, shares):
+                pair = _pair_routes(planner, model, (i, ci, j, cj), longest + _GAIN, wide)
                 if pair is None:
                     continue
                 trial = list(routes)
@@ -1730,6 +1772,61 @@ def _even(
         if top is None:
             break
         cells, routes, last = top[0], top[1], top[2]
+    return cells, routes
+
+
+def _settle(
+    area: Polygon,
+    best: tuple[tuple[Polygon, ...], tuple[Route, ...]],
+    planner: _Routes,
+    model: _RouteModel,
+    k_samples: int,
+    deadline: float | None,
+    plans: int = _SETTLE_PLANS,
+) -> tuple[tuple[Polygon, ...], tuple[Route, ...]]:
+    """Further rounds of the local steps (`_polish`, then `_even`) until a round changes
+    nothing, the routes are even to within _EVEN_ENOUGH (longest / mean) or `plans` new routes
+    have been planned.
+
+    Each round first fits the model to the current cells' routes (cached: no planning), so
+    that its candidate cuts are changes from the split as it is; the rounds are wider than the
+    first local steps (`wide`): more lane-share cuts per pair, also in strips where a band cut
+    would leave a piece in parts, a pair's second route not planned once its first is over
+    the cap, and the balancing moves try the longest route's pairs last (`_polish` has just
+    tried them). Every step keeps the longest route no longer, so the result is never worse.
+    Balancing moves take work along chains of cells a step at a time (a -> b, then b -> c),
+    and each round lets the longest route's cell shed work to the neighbours they evened out.
+    """
+    cells, routes = best
+    budget = planner.planned + plans
+    while planner.planned < budget:
+        if deadline is not None and time.perf_counter() > deadline:
+            break
+        lengths = [r.total_length for r in routes]
+        if max(lengths) <= (1.0 + _EVEN_ENOUGH) * sum(lengths) / len(lengths):
+            break
+        for v, (cell, route) in enumerate(zip(cells, routes, strict=True)):
+            model.calibrate(v, cell, route)
+        step = (planner, model, k_samples, deadline)
+        got = _polish(
+            area,
+            (cells, routes),
+            *step,
+            shares=_SETTLE_SHARES,
+            plans=min(_POLISH_PLANS, budget - planner.planned),
+            wide=True,
+        )
+        got = _even(
+            area,
+            got,
+            *step,
+            shares=_SETTLE_SHARES,
+            plans=min(_SETTLE_EVEN_PLANS, budget - planner.planned),
+            wide=True,
+        )
+        if all(a.equals_exact(b, 0.0) for a, b in zip(got[0], cells, strict=True)):
+            break
+        cells, routes = got
     return cells, routes
 
 
@@ -1756,8 +1853,10 @@ def refine_by_routes(
     re-fitted to every route planned, so a rejected round teaches the next. Balancing moves
     (`_even`, at most _EVEN_PLANS new routes) then even the routes out, the longest no longer
     and the range no wider. Both local steps run from the best split planned and, if another,
-    from the most promising one (`_refine`). `routes` are the cells' routes if already planned.
-    Returns cells and routes per vehicle.
+    from the most promising one (`_refine`); further rounds of both (`_settle`, at most
+    _SETTLE_PLANS new routes) follow from the better result unless its routes are even to
+    within _EVEN_ENOUGH. `routes` are the cells' routes if already planned. Returns cells and
+    routes per vehicle.
     """
     _check_search(search, k_samples)
     t0 = time.perf_counter()

@@ -195,6 +195,7 @@ def test_plan_prints_a_table_per_vehicle_and_team_figures(tmp_path):
     assert int(rows[2][1]) == sum(v["transects"] for v in info["vehicles"])
     assert f"balance {info['balance']:.3f}" in r.stdout
     assert info["split"]["makespan_m"] <= info["initial"]["makespan_m"] + 1e-6
+    assert info["bridge_m"] == 0.0  # a team cell's lanes never bridge a neighbour's cell
 
 
 def test_every_subcommand_help_has_examples_that_parse():

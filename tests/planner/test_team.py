@@ -27,9 +27,11 @@ from planner.team import (
     _pair_routes,
     _promise,
     _Routes,
+    _settle,
     _Team,
     assign,
     assign_matrix,
+    cell_options,
     chi,
     chi_terms,
     initial_split,
@@ -434,6 +436,11 @@ def test_pair_routes_keep_to_the_cap() -> None:
     assert planner.planned == planned + 2
     got = _pair_routes(planner, model, (0, ci, 1, cj), math.inf)
     assert got is not None and planner.planned == planned + 2
+    # lazy: the cell the model rates costlier first, and the other not once that one is over
+    ck, cl = orient(box(0, 0, 250, 120), 1.0), orient(box(250, 0, 300, 120), 1.0)
+    assert _pair_routes(planner, model, (0, ck, 1, cl), 1.0, lazy=True) is None
+    assert planner.planned == planned + 3
+    assert planner.route(0, ck)[1] is False and planner.route(1, cl)[1] is True
     assert got[0].start == starts[0] and got[1].start == starts[1]
     # the model estimates what it was fitted to: the lanes of vehicle 1's last cell
     assert model.shape(cj) == _lane_pieces(cj, opts.spacing, (model.theta,))
@@ -443,3 +450,66 @@ def test_promise_is_half_way_from_the_longest_to_the_mean(small_team) -> None:
     _, _, _, tp = small_team
     lengths = tp.lengths
     assert _promise(tp.routes) == pytest.approx(0.5 * (max(lengths) + sum(lengths) / 3))
+
+
+def test_loose_lane_share_cuts_step_where_a_band_cut_leaves_parts() -> None:
+    # A comb of three teeth joined at the top (lanes along x, 40 m apart): the band cut at
+    # y = 40 leaves the teeth apart, so the strict lane-share cuts skip the strips either side
+    # of it; the loose ones step in them too (the teeth stay joined through the strip).
+    field = orient(
+        box(-200, 0, 200, 120).difference(box(-140, -1, -60, 60)).difference(box(50, -1, 150, 60)),
+        1.0,
+    )
+    low = orient(field.intersection(box(-300, -10, 300, 80)), 1.0)
+    cells = (low, orient(box(-200, 80, 200, 120), 1.0))
+    objective = _Objective([(-300.0, -100.0)] * 2, 40.0, 1.0, 0.0, theta=0.5 * math.pi)
+
+    def steps(loose: bool) -> list[float]:
+        team = _Team(field, cells, objective, K_PLAN, loose_shares=loose)
+        out = []
+        for ci, cj in team.shares(0, 1, 50):
+            assert_partition(field, (ci, cj), 2)
+            out.append(ci.boundary.intersection(cj.boundary).bounds[1])
+        return out
+
+    assert all(y >= 80.0 - 1e-6 for y in steps(False))
+    assert any(y < 80.0 - 1e-6 for y in steps(True))
+
+
+def test_settle_evens_a_split_and_never_lengthens_the_longest() -> None:
+    # thesis-rect-two-holes from one corner: one vehicle flies the bottom lane, the other the
+    # four lanes broken by the holes. The further rounds shorten the longest route; a split
+    # already even to within _EVEN_ENOUGH is returned as it is, nothing planned.
+    field = orient(
+        box(-200, -100, 200, 100)
+        .difference(box(-140, -40, -60, 40))
+        .difference(box(50, -40, 150, 40)),
+        1.0,
+    )
+    cells = (
+        orient(box(-200, -100, 200, -60), 1.0),
+        orient(field.intersection(box(-300, -60, 300, 200)), 1.0),
+    )
+    starts = [(-300.0, -200.0, 0.0)] * 2
+    opts = PlanOptions(40.0, 30.0)
+    planner = _Routes(starts, opts, [], [None] * 2, cells)
+    routes = tuple(planner.route(i, c)[0] for i, c in enumerate(cells))
+    model = _model(starts, [None] * 2, opts.spacing, cells, routes)
+    longest = max(r.total_length for r in routes)
+    got_cells, got = _settle(field, (cells, routes), planner, model, K_PLAN, None, plans=12)
+    assert_partition(field, got_cells, 2)
+    assert max(r.total_length for r in got) < longest - 1.0
+    planned = planner.planned
+    assert _settle(field, (cells, routes[:1] * 2), planner, model, K_PLAN, None) == (
+        cells,
+        routes[:1] * 2,
+    )
+    assert planner.planned == planned
+
+
+def test_team_cells_are_planned_without_bridges():
+    opts = PlanOptions(40.0, 30.0)
+    assert opts.lane_rules.bridge > 0.0
+    cell = cell_options(opts)
+    assert cell.lane_rules.bridge == 0.0 and not cell.bridge
+    assert cell.lane_rules.min_gap == opts.lane_rules.min_gap and cell.spacing == opts.spacing
