@@ -126,7 +126,7 @@ _EVEN_PLANS = 6
 # the longest route is within _EVEN_ENOUGH of the mean (it could gain no more than that).
 _SETTLE_PLANS = 30
 _SETTLE_EVEN_PLANS = 12
-_SETTLE_SHARES = 2
+_SETTLE_SHARES = 3
 _EVEN_ENOUGH = 0.04
 # Positions sampled along the lanes for the step of a lane-share cut.
 _SHARE_SAMPLES = 16
