@@ -301,11 +301,12 @@ class _Bars:
     """Progress lines on stderr, one per row (a vehicle, or the planning job), redrawn in place.
 
     Silent when stderr is not a terminal or with --quiet; redraws at most every 0.1 s except
-    when a step completes.
+    when a step starts or completes (a quick step is still shown).
     """
 
     def __init__(self, rows: Sequence[str], enabled: bool) -> None:
         self.rows = {r: "waiting" for r in rows}
+        self.stages = {r: "" for r in rows}
         self.enabled = enabled
         self.drawn = 0
         self.last = 0.0
@@ -315,9 +316,10 @@ class _Bars:
         if not self.enabled:
             return
         now = time.monotonic()
-        if now - self.last < 0.1 and done != total:
+        if now - self.last < 0.1 and done != total and stage == self.stages.get(row):
             return
         self.last = now
+        self.stages[row] = stage
         width = 30
         fill = int(width * done / total) if total else (width if stage == "done" else 0)
         count = f" {done}/{total}" if total else ""

@@ -170,6 +170,19 @@ def test_plan_progress_line_only_on_a_terminal_and_not_with_quiet(tmp_path, caps
         assert status == 0 and out.err == "", out.err
 
 
+def test_progress_shows_every_step_however_quick(capsys):
+    from missions.cli import _Bars
+
+    bars = _Bars(["planning"], True)
+    bars("planning", "decomposition", 0, 6)
+    bars(
+        "planning", "tour", 0, 3
+    )  # within 0.1 s of the last line: a new step is drawn all the same
+    bars("planning", "missions", 0, 1)
+    err = capsys.readouterr().err
+    assert "decomposition 0/6" in err and "tour 0/3" in err and "missions 0/1" in err
+
+
 def test_plan_prints_a_table_per_vehicle_and_team_figures(tmp_path):
     r = run("plan", DATA / "farm-60ha-convex.geojson", "-o", tmp_path, "--vehicles", "2")
     assert r.returncode == 0, r.stderr
