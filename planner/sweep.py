@@ -107,7 +107,7 @@ class LaneRules:
     """
 
     min_gap: float = 0.0
-    bridge: float = MERGE_GAP
+    bridge: float = 0.0
 
     @property
     def gap(self) -> float:

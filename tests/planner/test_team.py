@@ -387,15 +387,20 @@ def test_lane_share_cuts_partition_the_pair() -> None:
         assert abs(ci.area - cells[0].area) > 1e-3 * field.area
 
 
-def test_team_plan_shares_lanes_where_bands_cannot_balance() -> None:
-    # Seven lane pieces (two holes across the middle lanes) for two vehicles from one corner:
-    # whole bands of lanes leave one vehicle far longer; sharing a strip evens them out.
-    field = orient(
+def rect_two_holes() -> Polygon:
+    """A 400 x 200 m field with two holes across its middle lanes (like thesis-rect-two-holes)."""
+    return orient(
         box(-200, -100, 200, 100)
         .difference(box(-140, -40, -60, 40))
         .difference(box(50, -40, 150, 40)),
         1.0,
     )
+
+
+def test_team_plan_shares_lanes_where_bands_cannot_balance() -> None:
+    # Seven lane pieces (two holes across the middle lanes) for two vehicles from one corner:
+    # whole bands of lanes leave one vehicle far longer; sharing a strip evens them out.
+    field = rect_two_holes()
     starts = [(-300.0, -200.0, 0.0)] * 2
     opts = PlanOptions(40.0, 30.0)
     tp = plan_team(field, starts, opts, k_samples=K_PLAN)
@@ -480,12 +485,7 @@ def test_settle_evens_a_split_and_never_lengthens_the_longest() -> None:
     # thesis-rect-two-holes from one corner: one vehicle flies the bottom lane, the other the
     # four lanes broken by the holes. The further rounds shorten the longest route; a split
     # already even to within _EVEN_ENOUGH is returned as it is, nothing planned.
-    field = orient(
-        box(-200, -100, 200, 100)
-        .difference(box(-140, -40, -60, 40))
-        .difference(box(50, -40, 150, 40)),
-        1.0,
-    )
+    field = rect_two_holes()
     cells = (
         orient(box(-200, -100, 200, -60), 1.0),
         orient(field.intersection(box(-300, -60, 300, 200)), 1.0),
