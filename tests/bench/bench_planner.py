@@ -14,19 +14,21 @@ convex hull's area equals its area to CONVEX_TOL relative), without holes and wi
 zones, examples/farm-convex.geojson (skipped when byte-identical to a bench field) and the
 synthetic convex fields of `synthetic_fields`. For each, from our (min-turn) route:
 
-- path length: `Route.total_length` as the planner reports it: the transects, every transition
+- path length: the coverage path, `Route.total_length` as the planner reports it less the
+  transit from the launch pose to the first lane's lead-in: the transects, every transition
   (Dubins paths between lanes) and every lane's lead-in and run-out straight (PlanOptions
-  defaults, 30 m each), *including* the transit from the start pose (100 m south-west of the
-  field's bounding box, heading east, as in the table above) to the first lane's lead-in. The
-  route has no end pose, so there is no transit back. The bound has no launch term, so the
-  ratio without that first transit is reported too ("ratio-tr").
+  defaults, 30 m each). The route has no end pose, so there is no transit back. The bound has
+  no launch term, and a launch point far enough away would fail any planner, so the bar is
+  judged on the coverage path ("ratio"); the ratio with the transit from the start pose (100 m
+  south-west of the field's bounding box, heading east, as in the table above; 141 m from a
+  rectangle's corner, 307 m from the 40 ha hexagon) is printed beside it ("ratio+tr").
 - lower bound: area / d (imaging length needed to sweep the area at spacing d) + (transects - 1)
   x U(d, R), U the shortest radius-R Dubins path from (0, 0, heading 0) to (0, d, heading pi):
   one reversal onto the next lane, computed with planner.dubins. U = pi R + d - 2R for d >= 2R;
   for d < 2R the turn needs a wider loop and U is much longer (225 m at d = 50, R = 40). It is a
   lower bound per turn only for adjacent lanes: for d < 2R a tour that skips lanes (flies lane
   i, then i + 2 or i + 3) pays less per turn than U, which the planner's tour does.
-- PASS if the largest ratio (with the transit) is <= PATH_BAR.
+- PASS if the largest ratio (coverage path) is <= PATH_BAR.
 
 The breakdown columns say where the excess goes: img = imaging length / (area / d) (a whole
 number of lanes; lanes run the full projection of their strip, so past slanted edges), ends = lead-ins + run-outs (km,
@@ -96,8 +98,8 @@ def path_bound(field: Polygon, opts: PlanOptions, route: Route) -> dict:
     turns = max(0, n - 1)
     u = uturn_length(d, r)
     bound = field.area / d + turns * u
-    length = route.total_length
     transit = path_length(route.transitions[0])
+    length = route.total_length - transit
     between = sum(path_length(p) for p in route.transitions[1:n])
     # Lanes ranked by their offset across the first one (to 1 cm: collinear pieces share a
     # rank); a transition between ranks that differ by more than one skips lanes.
@@ -115,11 +117,11 @@ def path_bound(field: Polygon, opts: PlanOptions, route: Route) -> dict:
         "transects": n,
         "turns": turns,
         "uturn_m": round(u, 2),
-        "length_m": round(length, 1),
+        "length_m": round(length, 1),  # the coverage path: without the launch transit
         "transit_m": round(transit, 1),
         "bound_m": round(bound, 1),
         "ratio": round(length / bound, 4),
-        "ratio_no_transit": round((length - transit) / bound, 4),
+        "ratio_with_transit": round((length + transit) / bound, 4),
         "imaging_m": round(route.imaging_length, 1),
         "imaging_over_area_d": round(route.imaging_length / (field.area / d), 4),
         # imaging flown outside the field: lanes run their strip's full projection
@@ -210,11 +212,11 @@ def print_path_bound(rows: list[dict]) -> None:
     print()
     print(
         f"path length / (area/d + turns x U(d,R)) on convex fields (issue #3, bar {PATH_BAR}); "
-        "length incl. the start transit, ratio-tr without it"
+        "coverage path (len, ratio) without the launch transit, ratio+tr with it"
     )
     print(
         f"{'field':34} {'ha':>6} {'d':>4} {'R':>4} {'lanes':>5} {'turns':>5} {'U m':>6} "
-        f"{'len km':>7} {'bnd km':>7} {'ratio':>6} {'rat-tr':>6} {'img':>6} {'ends km':>7} "
+        f"{'len km':>7} {'bnd km':>7} {'ratio':>6} {'rat+tr':>6} {'img':>6} {'ends km':>7} "
         f"{'turn':>6} {'skip':>4}"
     )
     for r in sel:
@@ -224,24 +226,24 @@ def print_path_bound(rows: list[dict]) -> None:
             f"{r['field']:34} {p['area_m2'] / 1e4:6.1f} {p['spacing_m']:4.0f} "
             f"{p['radius_m']:4.0f} {p['transects']:5d} {p['turns']:5d} {p['uturn_m']:6.1f} "
             f"{p['length_m'] / 1000:7.2f} {p['bound_m'] / 1000:7.2f} {p['ratio']:6.3f} "
-            f"{p['ratio_no_transit']:6.3f} {p['imaging_over_area_d']:6.3f} "
+            f"{p['ratio_with_transit']:6.3f} {p['imaging_over_area_d']:6.3f} "
             f"{p['lead_run_m'] / 1000:7.2f} {turn} {p['skips']:4d}"
         )
     if not sel:
         print("no convex field")
         return
     ratios = [r["path_bound"]["ratio"] for r in sel]
-    no_tr = [r["path_bound"]["ratio_no_transit"] for r in sel]
+    with_tr = [r["path_bound"]["ratio_with_transit"] for r in sel]
     print(
         f"path/bound over {len(sel)} convex fields: max {max(ratios):.3f}, mean "
-        f"{statistics.mean(ratios):.3f}; without the start transit: max {max(no_tr):.3f}, "
-        f"mean {statistics.mean(no_tr):.3f}"
+        f"{statistics.mean(ratios):.3f}; with the launch transit: max {max(with_tr):.3f}, "
+        f"mean {statistics.mean(with_tr):.3f}"
     )
     verdict = "PASS" if max(ratios) <= PATH_BAR else "FAIL"
-    verdict_tr = "PASS" if max(no_tr) <= PATH_BAR else "FAIL"
+    over = sum(x > PATH_BAR for x in with_tr)
     print(
-        f"{verdict}: path length within {PATH_BAR}x of the bound on every convex field "
-        f"(without the start transit: {verdict_tr})"
+        f"{verdict}: coverage path within {PATH_BAR}x of the bound on every convex field "
+        f"(with the launch transit: {len(with_tr) - over} of {len(with_tr)})"
     )
 
 
