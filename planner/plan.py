@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
+import shapely
 from shapely.geometry import LineString, Polygon
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
@@ -18,7 +19,7 @@ from planner.errors import PlanningError
 from planner.layout import baseline_layout, min_turn_layout
 from planner.path import Pose
 from planner.route import Route
-from planner.sweep import Lane, LaneRules, sweep
+from planner.sweep import Lane, LaneRules, polygonal, sweep
 from planner.tolerance import LENGTH_EPS
 from planner.tour import plan_route
 
@@ -28,6 +29,10 @@ TOUR_SOLVERS = ("local", "fast-tsp")
 NOFLY_MARGIN = 2.0 * DEFAULT_MARGIN
 # an area a dropped short lane left unimaged is patched when larger than this times d²
 _PATCH_MIN_AREA = 0.01
+# unimaged pieces smaller than this (m²) do not keep a lane end out (trim_imaged_ends), and
+# ends are not pulled in by less than _TRIM_MIN (m)
+_TRIM_SLIVER = 0.5
+_TRIM_MIN = 1.0
 
 
 @dataclass(frozen=True)
@@ -117,8 +122,87 @@ def lanes_for(
         lay = layout(field, options.spacing, keep_out, options.lane_rules)
         cells.extend(lay.cells)
         msa += lay.msa
-        lanes.extend(replace(ln, cell=ln.cell + base) for ln in lay.lanes)
+        ground = field if keep_out is None else polygonal(field.difference(keep_out))
+        trimmed = trim_imaged_ends(lay.lanes, options.spacing, ground)
+        lanes.extend(replace(ln, cell=ln.cell + base) for ln in trimmed)
     return Coverage(tuple(cells), tuple(lanes), msa)
+
+
+def trim_imaged_ends(lanes: Sequence[Lane], spacing: float, area: BaseGeometry) -> tuple[Lane, ...]:
+    """Lanes shortened at ends whose strip of `area` the other lanes already image.
+
+    Each lane runs the full projection of its cell's part of its strip, so where two cells
+    meet at a slanted cut (or a patch lies over a cell's lanes) both image the ground beside
+    the cut. Lane by lane (in order), an end is pulled in to the nearest ground of `area` in
+    its strip that no other lane (as trimmed so far) images; a lane imaged whole by the others
+    is dropped. Uncovered pieces below _TRIM_SLIVER m² are slivers of rounding and do not
+    hold an end; a trim is kept only if the ground it gives up is imaged by the others.
+    """
+    if len(lanes) < 2 or area.is_empty:
+        return tuple(lanes)
+    out: list[Lane | None] = list(lanes)
+    segments = [(ln.a, ln.b) for ln in lanes]
+    strips = list(shapely.buffer(shapely.linestrings(segments), spacing / 2.0, cap_style="flat"))
+    tree = shapely.STRtree(strips)  # the untrimmed strips: a superset of every trimmed one
+    for k, ln in enumerate(lanes):
+        near = [
+            j
+            for j in tree.query(strips[k], predicate="intersects").tolist()
+            if j != k and out[j] is not None
+        ]
+        if not near or ln.length < LENGTH_EPS:
+            continue
+        try:
+            got = _trimmed(ln, strips[k], [strips[j] for j in near], area, spacing / 2.0)
+        except shapely.errors.GEOSException:
+            continue  # an overlay that fails keeps the lane as it is
+        if got is not ln:
+            out[k] = got
+            strips[k] = Polygon() if got is None else _strip(got, spacing / 2.0)
+    return tuple(ln for ln in out if ln is not None)
+
+
+def _strip(lane: Lane, half: float) -> Polygon:
+    """The ground a lane images: `half` either side, flat ends."""
+    a, b = np.asarray(lane.a, dtype=float), np.asarray(lane.b, dtype=float)
+    u = (b - a) / lane.length
+    n = np.array([-u[1], u[0]]) * half
+    return Polygon([a + n, b + n, b - n, a - n])
+
+
+def _trimmed(
+    lane: Lane, strip: Polygon, near: list[Polygon], area: BaseGeometry, half: float
+) -> Lane | None:
+    """`lane` pulled in to what only it images of `area` (None: nothing; `lane`: no trim)."""
+    # fixed precision: strips edge to edge defeat the floating overlay (it returned a lane's
+    # whole strip as imaged by its two neighbours)
+    others = shapely.union_all(near, grid_size=LENGTH_EPS)
+    if shapely.intersection(strip, others, grid_size=LENGTH_EPS).area < _TRIM_SLIVER:
+        return lane  # neighbours edge to edge: nothing imaged twice (most lanes)
+    # the field clipped to the strip's box first: a big field's overlay is slow
+    local = shapely.clip_by_rect(area, *strip.bounds)
+    mine = polygonal(shapely.intersection(strip, local, grid_size=LENGTH_EPS))
+    need = shapely.difference(mine, others, grid_size=LENGTH_EPS)
+    parts = [g for g in shapely.get_parts(need) if g.area >= _TRIM_SLIVER]
+    a, b = np.asarray(lane.a, dtype=float), np.asarray(lane.b, dtype=float)
+    length = lane.length
+    u = (b - a) / length
+    got: Lane | None = None
+    if parts:
+        t = np.concatenate([(shapely.get_coordinates(g) - a) @ u for g in parts])
+        t0, t1 = max(0.0, float(t.min())), min(length, float(t.max()))
+        t0 = 0.0 if t0 < _TRIM_MIN else t0
+        t1 = length if t1 > length - _TRIM_MIN else t1
+        if t0 == 0.0 and t1 == length:
+            return lane
+        a2, b2 = a + t0 * u, a + t1 * u
+        got = replace(lane, a=(float(a2[0]), float(a2[1])), b=(float(b2[0]), float(b2[1])))
+    # what the lane gives up must be imaged by the others (a check on the overlay)
+    still = (
+        others if got is None else shapely.union(others, _strip(got, half), grid_size=LENGTH_EPS)
+    )
+    kept = shapely.intersection(mine, still, grid_size=LENGTH_EPS).area
+    return got if mine.area - kept <= 2.0 * _TRIM_SLIVER else lane
 
 
 def clear_straights(

@@ -834,7 +834,7 @@ def _edge_candidates(
     return out
 
 
-def _polygonal(geom: BaseGeometry) -> BaseGeometry:
+def polygonal(geom: BaseGeometry) -> BaseGeometry:
     """The areal part of `geom`: cells that touch the field's edge add lines and points."""
     if geom.geom_type in ("Polygon", "MultiPolygon"):
         return geom
@@ -857,7 +857,7 @@ def _patch(
     edges. Picking them is a set cover, solved greedily (lazily: gains only shrink).
     """
     cells_arr = np.array(cells, dtype=object)
-    region = _polygonal(shapely.intersection(shapely.union_all(cells_arr), field))
+    region = polygonal(shapely.intersection(shapely.union_all(cells_arr), field))
     area = region.area
     if area <= AREA_EPS:
         return lanes

@@ -93,3 +93,54 @@ def test_no_fly_zone_inside_the_field_is_flown_around():
         coverage_fraction(field.difference(zone.buffer(RADIUS + 40 + 30)), cover.lanes, SPACING)
         > 0.99
     )
+
+
+def _lane(a, b, cell=0):
+    from planner.sweep import Lane
+
+    return Lane(a=a, b=b, cell=cell, theta=0.0)
+
+
+def _imaged(lanes, field):
+    from planner.coverage import lane_footprint
+
+    return lane_footprint(lanes, SPACING).intersection(field).area
+
+
+def test_trim_pulls_ends_in_where_the_next_cell_images_the_ground():
+    from planner.plan import trim_imaged_ends
+
+    # Below the diagonal, vertical lanes up to it; above it, horizontal lanes up to it: each
+    # lane's strip overshoots the cut by a triangle the other cell's lanes image as well.
+    field = box(0.0, 0.0, 400.0, 400.0)
+    vertical = [_lane((x, 0.0), (x, x + 20.0)) for x in range(20, 400, 40)]
+    horizontal = [_lane((0.0, y), (y + 20.0, y), cell=1) for y in range(20, 400, 40)]
+    lanes = [*vertical, *horizontal]
+    before = _imaged(lanes, field)
+    trimmed = trim_imaged_ends(lanes, SPACING, field)
+    # the corner's vertical lane lies within the first horizontal one's strip: dropped
+    assert [ln.a for ln in trimmed if ln.cell == 0][0] == (60.0, 0.0)
+    assert len(trimmed) == len(lanes) - 1
+    saved = sum(ln.length for ln in lanes) - sum(ln.length for ln in trimmed)
+    assert saved > 100.0  # about 20 m for each lane trimmed first
+    assert before - _imaged(trimmed, field) <= 2.0 * len(lanes) * 0.5
+
+
+def test_trim_keeps_lanes_edge_to_edge_and_drops_a_lane_imaged_whole():
+    from planner.plan import trim_imaged_ends
+
+    c, s = math.cos(math.radians(30.0)), math.sin(math.radians(30.0))
+
+    def rot(x: float, y: float) -> tuple[float, float]:
+        return (c * x - s * y, s * x + c * y)
+
+    field = affinity.rotate(box(0.0, 0.0, 1400.0, 700.0), 30.0, origin=(0.0, 0.0))
+    ys = [30.0 + 60.0 * k for k in range(12)]  # 12 strips of 60 m over 700 m
+    lanes = [_lane(rot(0.0, y), rot(1400.0, y)) for y in ys]
+    # strips exactly edge to edge (the rotation makes their shared edges inexact): no lane
+    # is imaged by its neighbours, nothing is trimmed
+    assert trim_imaged_ends(lanes, 60.0, field) == tuple(lanes)
+    # a lane half a metre beside the fourth lies within it and the fifth: dropped
+    extra = _lane(rot(0.0, ys[3] + 0.5), rot(1400.0, ys[3] + 0.5))
+    got = trim_imaged_ends([*lanes, extra], 60.0, field)
+    assert got == tuple(lanes)
