@@ -124,7 +124,7 @@ _EVEN_PLANS = 6
 # Then further rounds of both (`_settle`): at most this many new routes, the balancing moves of a
 # round at most _SETTLE_EVEN_PLANS, with this many lane-share cuts per pair; rounds stop once
 # the longest route is within _EVEN_ENOUGH of the mean (it could gain no more than that).
-_SETTLE_PLANS = 30
+_SETTLE_PLANS = 45
 _SETTLE_EVEN_PLANS = 12
 _SETTLE_SHARES = 3
 _EVEN_ENOUGH = 0.04
@@ -1749,8 +1749,9 @@ def _even(
             if lengths[i] > lengths[j] and {i, j} != last
         ]
         if wide:
-            # the longest route's pairs last: `_polish` has just tried their cuts
-            pairs.sort(key=lambda p: lengths[p[0]] >= longest)
+            # the longest donors first, as work moves along chains of cells towards the
+            # shortest; the longest route's pairs last: `_polish` has just tried their cuts
+            pairs.sort(key=lambda p: (lengths[p[0]] >= longest, -lengths[p[0]], lengths[p[1]]))
         for i, j in pairs:
             for ci, cj in team.recuts(i, j, tries, shares):
                 pair = _pair_routes(planner, model, (i, ci, j, cj), longest + _GAIN, wide)
