@@ -70,6 +70,9 @@ _PATCH_ROUNDS = 2
 _PATCH_CANDIDATES = 5
 # Runners-up of the fast single-direction search that are re-ranked with the full sweep.
 _BASELINE_RERANK = 5
+# Lanes a hole may swallow whole in the bound on a direction's lane count (lanes lying along
+# a hole's edge, or in a corridor beside it, are moved or dropped).
+_BASELINE_BOUND_SLACK = 1
 
 
 @dataclass(frozen=True)
@@ -1049,11 +1052,21 @@ def baseline_directions(
         raise PlanningError(f"angle step must be a positive number of degrees, got {step_deg}")
     holes = _Holes(field, keep_out)
     n = max(1, math.ceil(180.0 / step_deg - 1e-9))
-    ranked = []
-    for k in range(n):
-        theta = math.radians(k * step_deg)
-        ranked.append(_main_cost(field, theta, spacing, holes, rules))
-    ranked.sort()
+    thetas = np.radians(np.arange(n) * step_deg)
+    # The field's width across each direction gives its lane count before holes cut lanes
+    # (every strip of the tiling holds a piece of the field): a bound on the lanes flown.
+    xy = shapely.get_coordinates(field.exterior)
+    s = np.cos(thetas)[:, None] * xy[None, :, 0] + np.sin(thetas)[:, None] * xy[None, :, 1]
+    widths = (s.max(axis=1) - s.min(axis=1)).tolist()
+    bound = [_lane_count(w, spacing) - _BASELINE_BOUND_SLACK for w in widths]
+    ranked: list[tuple[int, float, float]] = []
+    # Narrowest first; once the bound of the rest is over the count of the best few, none of
+    # them can rank among those.
+    for k in sorted(range(n), key=lambda k: (bound[k], k)):
+        if len(ranked) >= _BASELINE_RERANK and bound[k] > ranked[_BASELINE_RERANK - 1][0]:
+            break
+        ranked.append(_main_cost(field, float(thetas[k]), spacing, holes, rules))
+        ranked.sort()
     return tuple(theta for _, _, theta in ranked[:_BASELINE_RERANK])
 
 

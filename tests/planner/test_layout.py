@@ -19,7 +19,14 @@ from planner.coverage import coverage_fraction, length_over
 from planner.decompose import decompose, decompositions
 from planner.layout import Layout, baseline_layout, flown, main_directions, min_turn_layout
 from planner.plan import PlanOptions, plan_coverage
-from planner.sweep import LaneCounter, baseline_directions, best_direction, single_direction_sweep
+from planner.sweep import (
+    LaneCounter,
+    _Holes,
+    _main_cost,
+    baseline_directions,
+    best_direction,
+    single_direction_sweep,
+)
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 RULE = 0.995  # DESIGN.md: imaged legs widened by d/2 cover >= 99.5 % of the field
@@ -219,6 +226,29 @@ def test_best_direction_skips_only_directions_that_cannot_fly_few_enough():
     assert (theta, lanes) == single_direction_sweep(field, d)
     assert best_direction(field, d, thetas, at_most=len(lanes)) == (theta, lanes)
     assert best_direction(field, d, thetas, at_most=len(lanes) - 1) is None
+
+
+@pytest.mark.parametrize(
+    ("name", "bridge"),
+    [
+        ("thesis-comb-holes", False),
+        ("vm25-03", False),
+        ("farm-60ha-convex", False),
+        ("farm-150ha-u-two-holes", True),
+    ],
+)
+def test_baseline_directions_bound_skips_no_direction_that_ranks(name, bridge):
+    # The width bound only skips directions that could not rank among the best few: the same
+    # answer as ranking every direction (a team cell too, with the field's holes kept out).
+    field, d, keep_out = bench(name)
+    rules = PlanOptions(d, 40.0, bridge=bridge).lane_rules
+    half = field.intersection(box(*field.bounds[:2], field.centroid.x, field.bounds[3]))
+    for poly in (field, max(getattr(half, "geoms", [half]), key=lambda g: g.area)):
+        holes = _Holes(poly, keep_out)
+        every = sorted(_main_cost(poly, math.radians(k), d, holes, rules) for k in range(180))
+        got = baseline_directions(poly, d, keep_out=keep_out, rules=rules)
+        assert got == tuple(theta for _, _, theta in every[: len(got)])
+        assert len(got) == 5
 
 
 def test_bridging_layout_flies_a_comb_across_its_notches_with_fewer_lanes_and_path():
