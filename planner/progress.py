@@ -43,3 +43,9 @@ def within(step: str) -> Iterator[None]:
         return
     with reporting(lambda part, done, total: outer(f"{step}: {part}", done, total)):
         yield
+
+
+def quiet() -> None:
+    """Send this context's reports nowhere (a worker process forked while a listener listened:
+    its reports would write over the parent's progress line)."""
+    _listener.set(None)

@@ -1053,12 +1053,7 @@ def baseline_directions(
     holes = _Holes(field, keep_out)
     n = max(1, math.ceil(180.0 / step_deg - 1e-9))
     thetas = np.radians(np.arange(n) * step_deg)
-    # The field's width across each direction gives its lane count before holes cut lanes
-    # (every strip of the tiling holds a piece of the field): a bound on the lanes flown.
-    xy = shapely.get_coordinates(field.exterior)
-    s = np.cos(thetas)[:, None] * xy[None, :, 0] + np.sin(thetas)[:, None] * xy[None, :, 1]
-    widths = (s.max(axis=1) - s.min(axis=1)).tolist()
-    bound = [_lane_count(w, spacing) - _BASELINE_BOUND_SLACK for w in widths]
+    bound = _lane_bound(field, thetas, spacing)
     ranked: list[tuple[int, float, float]] = []
     # Narrowest first; once the bound of the rest is over the count of the best few, none of
     # them can rank among those.
@@ -1068,6 +1063,40 @@ def baseline_directions(
         ranked.append(_main_cost(field, float(thetas[k]), spacing, holes, rules))
         ranked.sort()
     return tuple(theta for _, _, theta in ranked[:_BASELINE_RERANK])
+
+
+def _lane_bound(field: Polygon, thetas: np.ndarray, spacing: float) -> list[int]:
+    """Per direction, a lower bound on the main lanes of the field alone (`_main_cost`).
+
+    The tiling puts `_lane_count(width)` lanes across the field, each on a piece of it, spaced
+    at most d over [s_min + d/2, s_max - d/2]; a lane through a hole well inside the field
+    (field on both sides along the lane) leaves a piece either side of it, and at least
+    ceil(L / d) - 2 lanes pass through a hole L wide (a margin kept for nudged lanes). Holes
+    close together count as the widest of them, holes near the outline not at all; the bound
+    is then lowered by _BASELINE_BOUND_SLACK.
+    """
+    c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
+
+    def widths(ring) -> np.ndarray:
+        xy = shapely.get_coordinates(ring)
+        proj = c * xy[None, :, 0] + s * xy[None, :, 1]
+        return proj.max(axis=1) - proj.min(axis=1)
+
+    d = spacing
+    bound = np.array([_lane_count(w, d) for w in widths(field.exterior).tolist()])
+    near = 2.0 * HOLE_CLEARANCE + MIN_PIECE + 1.0
+    holes = [Polygon(r) for r in field.interiors]
+    holes = [h for h in holes if h.distance(field.exterior) > near]
+    if holes:
+        groups = shapely.get_parts(shapely.union_all(shapely.buffer(holes, near / 2.0)))
+        extra = np.zeros((len(groups), len(thetas)))
+        tree = shapely.STRtree(groups)
+        for h in holes:
+            g = int(tree.query(h.representative_point(), predicate="within")[0])
+            through = np.ceil((widths(h.exterior) - 1.1 * d) / d) - 1.0
+            extra[g] = np.maximum(extra[g], through)
+        bound = bound + np.maximum(extra, 0.0).sum(axis=0).astype(int)
+    return (bound - _BASELINE_BOUND_SLACK).tolist()
 
 
 def best_direction(

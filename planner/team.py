@@ -56,9 +56,15 @@ from __future__ import annotations
 
 import itertools
 import math
+import multiprocessing
+import os
+import sys
+import threading
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -71,7 +77,7 @@ from planner.altitude import edges_min_altitude, min_altitude, ring_edges
 from planner.errors import PlanningError
 from planner.path import Pose, path_length
 from planner.plan import PlanOptions, plan_coverage
-from planner.progress import within
+from planner.progress import quiet, within
 from planner.route import Route
 from planner.tolerance import ANGLE_EPS, AREA_EPS, EPS, LENGTH_EPS
 
@@ -130,6 +136,8 @@ _SETTLE_SHARES = 3
 _EVEN_ENOUGH = 0.04
 # Positions sampled along the lanes for the step of a lane-share cut.
 _SHARE_SAMPLES = 16
+# Worker processes planning cell routes side by side, at most (and no more than the cores).
+_WORKERS = 4
 # Candidate cuts leaving areas within this fraction of the pair's to cell i are one candidate.
 _DISTINCT = 2e-3
 # A shorter longest route by less than this fraction is within the tour heuristic's own noise:
@@ -1340,50 +1348,56 @@ def _lane_pieces(cell: Polygon, spacing: float, extra: Sequence[float] = ()) -> 
     ext = np.diff(rings[0], axis=0)
     longest = np.argsort(-np.hypot(*ext.T))[:2]
     normals = np.mod(np.arctan2(ext[longest, 1], ext[longest, 0]) + 0.5 * np.pi, np.pi)
-    thetas = [theta, *normals.tolist(), *extra]
     seen: list[float] = []
-    best = None
-    for th in thetas:
+    for th in [theta, *normals.tolist(), *extra]:
         th = float(np.mod(th, np.pi))
-        if any(abs(th - o) < 1e-6 or abs(abs(th - o) - np.pi) < 1e-6 for o in seen):
-            continue
-        seen.append(th)
-        length, count = _lanes_at(heads, tails, th, spacing)
-        if best is None or (count, length) < (best[1], best[0]):
-            best = (length, count)
-    return best  # type: ignore[return-value]
+        if not any(abs(th - o) < 1e-6 or abs(abs(th - o) - np.pi) < 1e-6 for o in seen):
+            seen.append(th)
+    got = _lanes_at(heads, tails, seen, spacing)
+    return min(got, key=lambda lc: (lc[1], lc[0]))
 
 
-def _lanes_at(heads: np.ndarray, tails: np.ndarray, theta: float, spacing: float):
-    """(length, count) of the lanes across direction theta of the rings with these edges.
+def _lanes_at(
+    heads: np.ndarray, tails: np.ndarray, thetas: Sequence[float], spacing: float
+) -> list[tuple[float, int]]:
+    """(length, count) of the lanes across each direction of the rings with these edges.
 
     ceil(w / d) strips flush with both extremes of the cell (as the sweep places them); each
     strip's lane pieces span what the cell holds of the strip's two edges and centre line (the
     sweep flies a strip's whole projection), so a hole or a notch in the way costs a lane more
     and a slanted cut makes lanes longer. A scanline over all ring edges (even-odd rule),
-    vectorised over the lines.
+    vectorised over the lines of all directions.
     """
-    normal = np.array([math.cos(theta), math.sin(theta)])
-    along = np.array([-normal[1], normal[0]])
-    sa, sb = heads @ normal, tails @ normal
-    ta, tb = heads @ along, tails @ along
-    lo, hi = float(min(sa.min(), sb.min())), float(max(sa.max(), sb.max()))
-    width = hi - lo
-    k = max(1, math.ceil((width - 0.01) / spacing))
-    # three lines per strip, the outer two just inside the strip's edges
-    half = 0.5 * width / k * (1.0 - 1e-3)
-    centre = lo + (np.arange(k) + 0.5) * width / k
-    c = (centre[:, None] + np.array([-half, 0.0, half])[None, :]).ravel()
+    th = np.asarray(thetas, dtype=float)
+    normals = [np.array([math.cos(x), math.sin(x)]) for x in th.tolist()]
+    alongs = [np.array([-n[1], n[0]]) for n in normals]
+    # (direction, edge): each edge's ends across and along each direction
+    sa, sb = np.array([heads @ n for n in normals]), np.array([tails @ n for n in normals])
+    ta, tb = np.array([heads @ u for u in alongs]), np.array([tails @ u for u in alongs])
+    lo = np.minimum(sa.min(axis=1), sb.min(axis=1))
+    width = np.maximum(sa.max(axis=1), sb.max(axis=1)) - lo
+    ks = np.array([max(1, math.ceil((w - 0.01) / spacing)) for w in width.tolist()])
+    # three lines per strip, the outer two just inside the strip's edges; strip j of all
+    # directions' strips lies across direction `dir_of[j]`
+    dir_of = np.repeat(np.arange(len(th)), ks)
+    strip = np.concatenate([np.arange(k) for k in ks.tolist()])
+    w_of, k_of = width[dir_of], ks[dir_of]
+    centre = lo[dir_of] + (strip + 0.5) * w_of / k_of
+    half = 0.5 * w_of / k_of * (1.0 - 1e-3)
+    c = (centre[:, None] + half[:, None] * np.array([-1.0, 0.0, 1.0])[None, :]).ravel()
+    row = np.repeat(dir_of, 3)
+    sa, sb, ta, tb = sa[row], sb[row], ta[row], tb[row]
     # An edge crosses line c when c lies in [s_a, s_b) either way round (each crossing once).
-    cross = ((sa[None, :] <= c[:, None]) & (c[:, None] < sb[None, :])) | (
-        (sb[None, :] <= c[:, None]) & (c[:, None] < sa[None, :])
-    )
+    cc = c[:, None]
+    cross = ((sa <= cc) & (cc < sb)) | ((sb <= cc) & (cc < sa))
     ds = np.where(sb != sa, sb - sa, 1.0)
-    t = ta[None, :] + (c[:, None] - sa[None, :]) / ds[None, :] * (tb - ta)[None, :]
+    t = ta + (cc - sa) / ds * (tb - ta)
     t = np.sort(np.where(cross, t, np.inf), axis=1)
     m = int(cross.sum(axis=1).max()) // 2 * 2
+    out = [(0.0, 1)] * len(th)
     if m == 0:
-        return 0.0, 1
+        return out
+    k = len(strip)
     # the intervals of a strip's three lines, sorted by start (missing ones at the end)
     a = t[:, 0:m:2].reshape(k, -1)
     b = t[:, 1:m:2].reshape(k, -1)
@@ -1401,7 +1415,7 @@ def _lanes_at(heads: np.ndarray, tails: np.ndarray, theta: float, spacing: float
     width_p = a.shape[1]
     first = np.flatnonzero(new.ravel())
     if len(first) == 0:
-        return 0.0, 1
+        return out
     rows = first // width_p
     row_last = np.arange(k) * width_p + valid.sum(axis=1) - 1
     nxt = np.append(first[1:], k * width_p)
@@ -1409,7 +1423,11 @@ def _lanes_at(heads: np.ndarray, tails: np.ndarray, theta: float, spacing: float
     pieces = reach.ravel()[last] - a.ravel()[first]
     # pieces much shorter than a strip is wide are left to the sweep's patches or dropped
     keep = pieces >= 0.5 * spacing
-    return float(pieces[keep].sum()), max(1, int(keep.sum()))
+    piece_dir = dir_of[rows]
+    for i in range(len(th)):
+        mine = keep & (piece_dir == i)
+        out[i] = (float(pieces[mine].sum()), max(1, int(mine.sum())))
+    return out
 
 
 class _RouteModel(_Objective):
@@ -1492,8 +1510,55 @@ def cell_options(options: PlanOptions) -> PlanOptions:
     return replace(options, bridge=False)
 
 
+def _plan_cell(
+    cell: Polygon,
+    start: Pose,
+    options: PlanOptions,
+    nofly: Sequence[Polygon],
+    end: Pose | None,
+    holes: Sequence[Polygon],
+) -> tuple[Route | None, str | None]:
+    """A cell's single-vehicle route, or None and why the planner cannot fly it."""
+    try:
+        _, route = plan_coverage([cell], start, options, nofly=nofly, end=end, holes=holes)
+    except (PlanningError, shapely.errors.GEOSException, ValueError) as err:
+        return None, str(err)
+    return route, None
+
+
+@contextmanager
+def _workers() -> Iterator[Executor | None]:
+    """Worker processes for planning cell routes side by side (None: plan them in turn).
+
+    Forked from this process (they start at once and re-run nothing), so only on Linux and
+    only while this process runs no other thread (a fork copies no thread, and a lock one
+    held would stay locked); at most _WORKERS, none on a single core or where processes
+    cannot be started.
+    """
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    n = min(_WORKERS, cores or 1)
+    if n < 2 or not sys.platform.startswith("linux") or threading.active_count() > 1:
+        yield None
+        return
+    try:
+        pool = ProcessPoolExecutor(n, multiprocessing.get_context("fork"), initializer=quiet)
+    except (OSError, ValueError):
+        yield None
+        return
+    try:
+        yield pool
+    finally:
+        # routes not started are dropped; one started and not taken (a candidate rejected
+        # before it) is waited for, so that no thread of the pool outlives the block
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
 class _Routes:
-    """Single-vehicle routes of cells per vehicle, each cell planned once."""
+    """Single-vehicle routes of cells per vehicle, each cell planned once.
+
+    With a `pool`, `prefetch` starts routes in its worker processes; `route` takes them when
+    asked for them, in the order asked, exactly as if it had planned them then.
+    """
 
     def __init__(
         self,
@@ -1502,6 +1567,7 @@ class _Routes:
         nofly: Sequence[Polygon],
         ends: Sequence[Pose | None],
         cells: Sequence[Polygon],
+        pool: Executor | None = None,
     ) -> None:
         self.starts, self.nofly, self.ends = starts, nofly, ends
         self.options = cell_options(options)
@@ -1510,35 +1576,56 @@ class _Routes:
         self.holes = [Polygon(r) for p in getattr(whole, "geoms", [whole]) for r in p.interiors]
         # keyed by launch and end pose, not by vehicle: vehicles launched together share routes
         self._cache: dict[tuple, Route | None] = {}
+        self._pending: dict[tuple, Future] = {}
+        self.pool = pool
         self.planned = 0
         self.errors: list[str] = []
 
-    def route(self, i: int, cell: Polygon) -> tuple[Route | None, bool]:
-        """Vehicle i's route over `cell` (None if no lane fits), and whether it is new."""
+    def _key(self, i: int, cell: Polygon) -> tuple:
         end = self.ends[i]
         # the same cell from another cut may start its rings elsewhere and differ by vertices
         # in line or by rounding: compare normal forms on a _SNAP grid
         shape = shapely.to_wkb(
             shapely.normalize(shapely.set_precision(shapely.simplify(cell, _SNAP), _SNAP))
         )
-        key = (tuple(self.starts[i]), None if end is None else tuple(end), shape)
+        return (tuple(self.starts[i]), None if end is None else tuple(end), shape)
+
+    def _job(self, i: int, cell: Polygon) -> tuple:
+        return (cell, self.starts[i], self.options, self.nofly, self.ends[i], self.holes)
+
+    def prefetch(self, jobs: Iterable[tuple[int, Polygon]]) -> None:
+        """Start planning vehicle i's route over each (i, cell) in the workers, if any."""
+        for i, cell in jobs:
+            if self.pool is None:
+                return
+            key = self._key(i, cell)
+            if key in self._cache or key in self._pending:
+                continue
+            try:
+                self._pending[key] = self.pool.submit(_plan_cell, *self._job(i, cell))
+            except (BrokenExecutor, RuntimeError):
+                self.pool = None
+
+    def route(self, i: int, cell: Polygon) -> tuple[Route | None, bool]:
+        """Vehicle i's route over `cell` (None if no lane fits), and whether it is new."""
+        key = self._key(i, cell)
         if key in self._cache:
             return self._cache[key], False
-        try:
+        got = None
+        future = self._pending.pop(key, None)
+        if future is not None:
+            try:
+                got = future.result()
+            except BrokenExecutor:
+                self.pool = None
+        if got is None:
             with within(f"team: cell route {self.planned + 1}"):
-                _, route = plan_coverage(
-                    [cell],
-                    self.starts[i],
-                    self.options,
-                    nofly=self.nofly,
-                    end=self.ends[i],
-                    holes=self.holes,
-                )
-        except (PlanningError, shapely.errors.GEOSException, ValueError) as err:
+                got = _plan_cell(*self._job(i, cell))
+        route, error = got
+        if error is not None:
             # A candidate cell the planner cannot fly is a rejected candidate (the caller
             # reports a failure on cells it cannot do without).
-            self.errors.append(f"vehicle {i}: {err}")
-            route = None
+            self.errors.append(f"vehicle {i}: {error}")
         self._cache[key] = route
         self.planned += 1
         return route, True
@@ -1585,6 +1672,7 @@ def _refine(
             break
         # Cells keep their vehicles: the model's fit belongs to each vehicle's own cell.
         candidate = _optimise(area, cells, model, k_samples, search, deadline, reassign=False)
+        planner.prefetch(enumerate(candidate))
         routes = []
         for i, cell in enumerate(candidate):
             route, new = planner.route(i, cell)
@@ -1634,6 +1722,8 @@ def _pair_routes(
     order = [(i, ci), (j, cj)]
     if lazy and model.cost(j, cj) > model.cost(i, ci):
         order.reverse()
+    if not lazy:
+        planner.prefetch(order)
     for v, cell in order:
         route, new = planner.route(v, cell)
         if route is not None and new:
@@ -1865,20 +1955,30 @@ def refine_by_routes(
     if len(starts) != len(cells):
         raise PlanningError(f"{len(cells)} cells for {len(starts)} vehicles")
     ends_ = list(ends) if ends is not None else [None] * len(cells)
-    planner = _Routes(starts, options, nofly, ends_, cells)
-    if routes is None:
-        found = [planner.route(i, c)[0] for i, c in enumerate(cells)]
-        if any(r is None for r in found):
-            raise PlanningError(f"a team cell cannot be planned: {'; '.join(planner.errors)}")
-        routes = found  # type: ignore[assignment]
-    routes = tuple(routes)  # type: ignore[arg-type]
-    if len(cells) < 2:
-        return cells, routes
-    model = _model(starts, ends_, options.spacing, cells, routes)
-    deadline = None if time_budget_s is None else t0 + time_budget_s
-    return _refine(
-        _union(cells), cells, (cells, routes), planner, model, rounds, k_samples, search, deadline
-    )
+    with _workers() as pool:
+        planner = _Routes(starts, options, nofly, ends_, cells, pool)
+        if routes is None:
+            planner.prefetch(enumerate(cells))
+            found = [planner.route(i, c)[0] for i, c in enumerate(cells)]
+            if any(r is None for r in found):
+                raise PlanningError(f"a team cell cannot be planned: {'; '.join(planner.errors)}")
+            routes = found  # type: ignore[assignment]
+        routes = tuple(routes)  # type: ignore[arg-type]
+        if len(cells) < 2:
+            return cells, routes
+        model = _model(starts, ends_, options.spacing, cells, routes)
+        deadline = None if time_budget_s is None else t0 + time_budget_s
+        return _refine(
+            _union(cells),
+            cells,
+            (cells, routes),
+            planner,
+            model,
+            rounds,
+            k_samples,
+            search,
+            deadline,
+        )
 
 
 def _union(cells: Sequence[Polygon]) -> Polygon:
@@ -1960,38 +2060,42 @@ def plan_team(
         initial=initial,
     )
     t_split = time.perf_counter() - t0
-    planner = _Routes(starts, options, nofly, ends_, [area])
-    found = [planner.route(i, c)[0] for i, c in enumerate(split.initial_cells)]
-    if any(r is None for r in found):
-        raise PlanningError(
-            f"a cell of the initial team split cannot be planned: {'; '.join(planner.errors)}"
-        )
-    initial_routes: tuple[Route, ...] = tuple(found)  # type: ignore[arg-type]
-    first = _figures(split.initial_chi, initial_routes)
-    cells, routes = split.initial_cells, initial_routes
-    if reopt and len(starts) > 1:
-        found = [planner.route(i, c)[0] for i, c in enumerate(split.cells)]
-        others = []
-        if all(r is not None for r in found):
-            others = [(split.cells, tuple(found))]
-            if _better(found, routes):  # type: ignore[arg-type]
-                others = [(cells, routes)]
-                cells, routes = split.cells, tuple(found)  # type: ignore[arg-type]
-        # The route model is fitted to the better split's routes, and refines that split.
-        model = _model(starts, ends_, options.spacing, cells, routes)
-        deadline = None if time_budget_s is None else t0 + time_budget_s
-        cells, routes = _refine(
-            _prepare(area),
-            cells,
-            (cells, routes),
-            planner,
-            model,
-            _REFINE_ROUNDS,
-            k_samples,
-            search,
-            deadline,
-            others,  # type: ignore[arg-type]
-        )
+    with _workers() as pool:
+        planner = _Routes(starts, options, nofly, ends_, [area], pool)
+        planner.prefetch(enumerate(split.initial_cells))
+        if reopt and len(starts) > 1:
+            planner.prefetch(enumerate(split.cells))
+        found = [planner.route(i, c)[0] for i, c in enumerate(split.initial_cells)]
+        if any(r is None for r in found):
+            raise PlanningError(
+                f"a cell of the initial team split cannot be planned: {'; '.join(planner.errors)}"
+            )
+        initial_routes: tuple[Route, ...] = tuple(found)  # type: ignore[arg-type]
+        first = _figures(split.initial_chi, initial_routes)
+        cells, routes = split.initial_cells, initial_routes
+        if reopt and len(starts) > 1:
+            found = [planner.route(i, c)[0] for i, c in enumerate(split.cells)]
+            others = []
+            if all(r is not None for r in found):
+                others = [(split.cells, tuple(found))]
+                if _better(found, routes):  # type: ignore[arg-type]
+                    others = [(cells, routes)]
+                    cells, routes = split.cells, tuple(found)  # type: ignore[arg-type]
+            # The route model is fitted to the better split's routes, and refines that split.
+            model = _model(starts, ends_, options.spacing, cells, routes)
+            deadline = None if time_budget_s is None else t0 + time_budget_s
+            cells, routes = _refine(
+                _prepare(area),
+                cells,
+                (cells, routes),
+                planner,
+                model,
+                _REFINE_ROUNDS,
+                k_samples,
+                search,
+                deadline,
+                others,  # type: ignore[arg-type]
+            )
     chis = _chis(cells, points, options.spacing, c1, c2)
     fig = _figures(chis, routes)
     return TeamPlan(

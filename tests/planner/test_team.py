@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 
 import numpy as np
 import pytest
@@ -14,9 +15,11 @@ from shapely.geometry import Polygon, box
 from shapely.geometry.polygon import orient
 from test_decompose import orthogonal_polygon, star_polygon
 
+from planner import team
 from planner.coverage import coverage_fraction
 from planner.errors import PlanningError
 from planner.plan import PlanOptions
+from planner.progress import reporting
 from planner.team import (
     ChiTerms,
     TeamPlan,
@@ -355,6 +358,37 @@ def test_team_plan_is_deterministic(small_team) -> None:
     again = plan_team(field, starts, opts, k_samples=K_PLAN)
     assert all(a.equals_exact(b, 0.0) for a, b in zip(tp.cells, again.cells, strict=True))
     assert again.lengths == tp.lengths
+
+
+def test_team_plan_in_worker_processes_is_the_plan_in_turn(small_team, monkeypatch) -> None:
+    # Cell routes planned side by side in forked workers are taken in the order asked for,
+    # exactly as if planned then: the same cells, routes and number of routes planned.
+    field, starts, opts, tp = small_team
+    with team._workers() as pool:
+        assert (pool is not None) == (len(os.sched_getaffinity(0)) > 1)
+    monkeypatch.setattr(team, "_WORKERS", 1)
+    with team._workers() as pool:
+        assert pool is None
+    alone = plan_team(field, starts, opts, k_samples=K_PLAN)
+    assert all(a.equals_exact(b, 0.0) for a, b in zip(tp.cells, alone.cells, strict=True))
+    assert alone.lengths == tp.lengths
+    assert alone.metrics["routes_planned"] == tp.metrics["routes_planned"]
+
+
+def test_worker_processes_send_no_progress_reports(tmp_path) -> None:
+    # A forked worker inherits the listener of the CLI's progress line; its reports would
+    # write over the line from another process.
+    log = tmp_path / "reports"
+
+    def listener(step: str, done: int, total: int) -> None:
+        with log.open("a") as f:
+            f.write(f"{os.getpid()} {step}\n")
+
+    field = orient(box(0, 0, 400, 200), 1.0)
+    with reporting(listener):
+        plan_team(field, [(-50.0, -50.0, 0.0)] * 2, PlanOptions(30.0, 25.0), k_samples=K_PLAN)
+    pids = {line.split()[0] for line in log.read_text().splitlines()}
+    assert pids == {str(os.getpid())}
 
 
 def test_refine_by_routes_never_lengthens_the_longest(small_team) -> None:
