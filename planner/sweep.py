@@ -1068,7 +1068,8 @@ def baseline_directions(
 def _lane_bound(field: Polygon, thetas: np.ndarray, spacing: float) -> list[int]:
     """Per direction, a lower bound on the main lanes of the field alone (`_main_cost`).
 
-    The tiling puts `_lane_count(width)` lanes across the field, each on a piece of it, spaced
+    The tiling puts `_lane_count(width)` lanes across the field (without its parts thinner
+    than MIN_PIECE), each on a piece of it, spaced
     at most d over [s_min + d/2, s_max - d/2]; a lane through a hole well inside the field
     (field on both sides along the lane) leaves a piece either side of it, and at least
     ceil(L / d) - 2 lanes pass through a hole L wide (a margin kept for nudged lanes). Holes
@@ -1083,7 +1084,17 @@ def _lane_bound(field: Polygon, thetas: np.ndarray, spacing: float) -> list[int]
         return proj.max(axis=1) - proj.min(axis=1)
 
     d = spacing
-    bound = np.array([_lane_count(w, d) for w in widths(field.exterior).tolist()])
+    # Only strips holding a piece of MIN_PIECE or more fly a lane: measure the field without
+    # what is thinner (a spike left by a cut, the tip of a sharp corner).
+    opened = shapely.buffer(shapely.buffer(field, -MIN_PIECE, join_style="mitre"), MIN_PIECE)
+    if opened.is_empty:
+        return [1 - _BASELINE_BOUND_SLACK] * len(thetas)
+    # parts joined by a thin neck: lanes over the neck may not fly, count the widest part
+    counts = [
+        [_lane_count(w, d) for w in widths(part.exterior).tolist()]
+        for part in shapely.get_parts(opened)
+    ]
+    bound = np.max(np.array(counts), axis=0)
     near = 2.0 * HOLE_CLEARANCE + MIN_PIECE + 1.0
     holes = [Polygon(r) for r in field.interiors]
     holes = [h for h in holes if h.distance(field.exterior) > near]

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely import affinity
@@ -228,6 +229,19 @@ def test_best_direction_skips_only_directions_that_cannot_fly_few_enough():
     assert best_direction(field, d, thetas, at_most=len(lanes) - 1) is None
 
 
+# A team cell as a cut left it (thesis-x-shape, 4 vehicles): a spike 0.03 m wide and 800 m
+# long along its west side, which no lane flies.
+SPIKED = shapely.from_wkt(
+    "POLYGON ((311.7068895977827 -211.69341407904173, 304.923444327614 -204.90997239135316, "
+    "277.9708277588885 -177.95737005687155, 270.1761832210187 -170.16272963551748, "
+    "238.62708121690918 -138.61364429315253, 225.8354264282182 -125.82199626000357, "
+    "181.436627690271 -81.42322096999612, 0.0002927448364858 100.01301815509254, "
+    "-400.00024716730724 500.01334681853524, -400.03411718835747 500.01334694779143, "
+    "-400.00011719587013 -499.9863102891648, -399.99971117989315 300.0141788865678, "
+    "-18.562573619834154 -81.42327374023898, 311.7068895977827 -211.69341407904173))"
+)
+
+
 @pytest.mark.parametrize(
     ("name", "bridge"),
     [
@@ -243,7 +257,7 @@ def test_baseline_directions_bound_skips_no_direction_that_ranks(name, bridge):
     field, d, keep_out = bench(name)
     rules = PlanOptions(d, 40.0, bridge=bridge).lane_rules
     half = field.intersection(box(*field.bounds[:2], field.centroid.x, field.bounds[3]))
-    for poly in (field, max(getattr(half, "geoms", [half]), key=lambda g: g.area)):
+    for poly in (field, max(getattr(half, "geoms", [half]), key=lambda g: g.area), SPIKED):
         holes = _Holes(poly, keep_out)
         every = sorted(_main_cost(poly, math.radians(k), d, holes, rules) for k in range(180))
         got = baseline_directions(poly, d, keep_out=keep_out, rules=rules)
