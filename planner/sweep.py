@@ -1068,13 +1068,13 @@ def baseline_directions(
 def _lane_bound(field: Polygon, thetas: np.ndarray, spacing: float) -> list[int]:
     """Per direction, a lower bound on the main lanes of the field alone (`_main_cost`).
 
-    The tiling puts `_lane_count(width)` lanes across the field (without its parts thinner
-    than MIN_PIECE), each on a piece of it, spaced
-    at most d over [s_min + d/2, s_max - d/2]; a lane through a hole well inside the field
-    (field on both sides along the lane) leaves a piece either side of it, and at least
-    ceil(L / d) - 2 lanes pass through a hole L wide (a margin kept for nudged lanes). Holes
-    close together count as the widest of them, holes near the outline not at all; the bound
-    is then lowered by _BASELINE_BOUND_SLACK.
+    The tiling puts `_lane_count(width)` lanes across the field (measured without its parts
+    thinner than MIN_PIECE), each on a piece of it, spaced at most d over [s_min + d/2,
+    s_max - d/2]; a lane through a hole well inside the field (field on both sides along the
+    lane) leaves a piece either side of it, and at least ceil(L / d) - 2 lanes pass through a
+    hole L wide (a margin kept for nudged lanes). Holes close together count as the widest of
+    them, holes near the outline not at all; the bound is then lowered by
+    _BASELINE_BOUND_SLACK.
     """
     c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
 
