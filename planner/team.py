@@ -77,7 +77,7 @@ from planner.altitude import edges_min_altitude, min_altitude, ring_edges
 from planner.errors import PlanningError
 from planner.path import Pose, path_length
 from planner.plan import PlanOptions, plan_coverage
-from planner.progress import quiet, within
+from planner.progress import quiet, report, within
 from planner.route import Route
 from planner.tolerance import ANGLE_EPS, AREA_EPS, EPS, LENGTH_EPS
 
@@ -1614,6 +1614,7 @@ class _Routes:
         got = None
         future = self._pending.pop(key, None)
         if future is not None:
+            report(f"team: cell route {self.planned + 1}", 0, 0)  # planned in a worker
             try:
                 got = future.result()
             except BrokenExecutor:
