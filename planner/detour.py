@@ -21,6 +21,7 @@ that enter a zone, so that the matrix and the flown transitions agree exactly.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -265,31 +266,67 @@ class _Planner:
         """
         q0 = tuple(float(v) for v in q0)
         q1 = tuple(float(v) for v in q1)
-        self.check_endpoint(q0, "start pose")
-        self.check_endpoint(q1, "end pose")
-        words = dubins_words(q0, q1, self.radius)
-        plain = words[0][1]()
-        if not plain_known_blocked and self.clear(plain, q0):
-            return plain
-        best = self.canonical(q0, q1)
-        limit = path_length(best) if best is not None else math.inf
-        others = [build() for length, build in words[1:] if length < limit]
-        ok = self.clear_many(others, [q0[:2]] * len(others))
-        best = next((w for w, good in zip(others, ok, strict=True) if good), best)
-        if best is not None:
-            return best
-        for level in range(len(_CLEARANCE_STEPS)):
-            best = self.detour(q0, q1, level)
-            if best is not None:
-                return best  # larger clearances only make longer detours
-        raise PlanningError(
-            f"no safe transition from ({q0[0]:.1f}, {q0[1]:.1f}) to ({q1[0]:.1f}, {q1[1]:.1f}) "
-            f"around the no-fly zones with turn radius {self.radius:g} m (clearances "
-            f"{', '.join(f'{self.nofly.clearance * s:g}' for s in _CLEARANCE_STEPS)} m tried)"
-        )
+        if not plain_known_blocked:
+            self.check_endpoint(q0, "start pose")
+            self.check_endpoint(q1, "end pose")
+            plain = dubins_words(q0, q1, self.radius)[0][1]()
+            if self.clear(plain, q0):
+                return plain
+        best = self.detours([(q0, q1)])[0]
+        if best is None:
+            tried = ", ".join(f"{self.nofly.clearance * s:g}" for s in _CLEARANCE_STEPS)
+            raise PlanningError(
+                f"no safe transition from ({q0[0]:.1f}, {q0[1]:.1f}) to ({q1[0]:.1f}, "
+                f"{q1[1]:.1f}) around the no-fly zones with turn radius {self.radius:g} m "
+                f"(clearances {tried} m tried)"
+            )
+        return best
 
-    def canonical(self, q0: Pose, q1: Pose) -> tuple[Segment, ...] | None:
-        """The shortest route of the first clearance level, flown by `fly`."""
+    def detours(self, pairs: Sequence[tuple[Pose, Pose]]) -> list[tuple[Segment, ...] | None]:
+        """Steps 2 and 3 of `plan` for pairs whose plain path is blocked (None: no transition).
+
+        The legs of every pair's canonical detour, and every pair's other words, are checked
+        in one batch each: the same answers as pair by pair, without a check per path.
+        """
+        pairs = [(tuple(float(v) for v in q0), tuple(float(v) for v in q1)) for q0, q1 in pairs]
+        for q0, q1 in pairs:
+            self.check_endpoint(q0, "start pose")
+            self.check_endpoint(q1, "end pose")
+        routes = [self._canonical_points(q0, q1) for q0, q1 in pairs]
+        legs = set()
+        for (q0, q1), pts in zip(pairs, routes, strict=True):
+            if pts is not None:
+                poses = [q0, *_vertex_poses(pts, False), q1]
+                legs.update(
+                    (poses[i], poses[j])
+                    for j in range(1, len(poses))
+                    for i in range(max(0, j - _SKIP), j)
+                )
+        self._check_legs(legs)
+        others, owner = [], []
+        bests: list[tuple[Segment, ...] | None] = []
+        for n, ((q0, q1), pts) in enumerate(zip(pairs, routes, strict=True)):
+            best = None if pts is None else self.fly(q0, q1, pts)
+            limit = path_length(best) if best is not None else math.inf
+            words = dubins_words(q0, q1, self.radius)[1:]
+            others += [build() for length, build in words if length < limit]
+            owner += [n] * (len(others) - len(owner))
+            bests.append(best)
+        ok = self.clear_many(others, [pairs[n][0][:2] for n in owner])
+        chosen: set[int] = set()
+        for path, n, good in zip(others, owner, ok.tolist(), strict=True):
+            if good and n not in chosen:  # the shortest clear other word of the pair
+                bests[n] = path
+                chosen.add(n)
+        for n, (q0, q1) in enumerate(pairs):
+            for level in range(len(_CLEARANCE_STEPS)):
+                if bests[n] is not None:
+                    break  # larger clearances only make longer detours
+                bests[n] = self.detour(q0, q1, level)
+        return bests
+
+    def _canonical_points(self, q0: Pose, q1: Pose) -> np.ndarray | None:
+        """The points of the shortest route of the first clearance level (None: no route)."""
         graph = self.nofly._graph(0)
         if len(graph.vertices) == 0:
             return None
@@ -298,7 +335,7 @@ class _Planner:
         v = int(np.argmin(total))
         if not math.isfinite(total[v]):
             return None
-        return self.fly(q0, q1, _route_points(graph, q0, q1, int(first[v]), v))
+        return _route_points(graph, q0, q1, int(first[v]), v)
 
     def firsts(self, graph: _Graph, a: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
         """For each vertex v: the shortest route length from a to v, and its first vertex.
@@ -385,29 +422,66 @@ class _Planner:
         """The shortest clear Dubins path p -> q over every word, and its length."""
         key = (p, q)
         if key not in self._legs:
-            words = dubins_words(p, q, self.radius)
-            # The ellipse bound of `detour_lengths` clears most legs without sampling them.
-            bound = self.distance(p) + self.distance(q) - (2.0 + _ELLIPSE_SLACK) * self.nofly.margin
-            shortest = words[0][1]()
-            if words[0][0] < bound or self.clear(shortest, p):
-                found = shortest
-            else:  # rarely: build and check the other words
-                paths = [build() for _, build in words[1:]]
-                proven = [length < bound for length, _ in words[1:]]
-                todo = [k for k, good in enumerate(proven) if not good]
-                ok = self.clear_many([paths[k] for k in todo], [p[:2]] * len(todo))
-                for k, good in zip(todo, ok, strict=True):
-                    proven[k] = bool(good)
-                found = next((w for w, good in zip(paths, proven, strict=True) if good), None)
-            self._legs[key] = None if found is None else (found, path_length(found))
+            self._check_legs([key])
         return self._legs[key]
+
+    def _check_legs(self, keys: Iterable[tuple[Pose, Pose]]) -> None:
+        """Cache `leg` of every pose pair p -> q, checking the paths in batches.
+
+        The ellipse bound of `detour_lengths` clears most legs without sampling them; the
+        shortest word of the others is checked, and where it enters a zone the other words.
+        """
+        todo = sorted(k for k in keys if k not in self._legs)
+        if not todo:
+            return
+        self._distances([x for key in todo for x in key])
+        words = [dubins_words(p, q, self.radius) for p, q in todo]
+        bounds = [self._leg_bound(p, q) for p, q in todo]
+        shortest = [w[0][1]() for w in words]
+        unproven = [
+            n for n, (w, b) in enumerate(zip(words, bounds, strict=True)) if not w[0][0] < b
+        ]
+        ok = self.clear_many([shortest[n] for n in unproven], [todo[n][0][:2] for n in unproven])
+        blocked = [n for n, good in zip(unproven, ok.tolist(), strict=True) if not good]
+        for n, key in enumerate(todo):
+            self._legs[key] = (shortest[n], path_length(shortest[n]))
+        # Rarely the shortest word enters a zone: the first clear one of the others.
+        others, owner = [], []
+        for n in blocked:
+            for length, build in words[n][1:]:
+                others.append((build(), length < bounds[n]))
+                owner.append(n)
+        todo_k = [k for k, (_, proven) in enumerate(others) if not proven]
+        ok = self.clear_many(
+            [others[k][0] for k in todo_k], [todo[owner[k]][0][:2] for k in todo_k]
+        )
+        good = [proven for _, proven in others]
+        for k, g in zip(todo_k, ok.tolist(), strict=True):
+            good[k] = g
+        for n in blocked:
+            self._legs[todo[n]] = None
+        for (path, _), n, g in zip(reversed(others), reversed(owner), reversed(good), strict=True):
+            if g:  # walked backwards, the first clear word of each leg is written last
+                self._legs[todo[n]] = (path, path_length(path))
+
+    def _leg_bound(self, p: Pose, q: Pose) -> float:
+        """Dubins paths p -> q shorter than this keep the margin (the ellipse bound)."""
+        return self.distance(p) + self.distance(q) - (2.0 + _ELLIPSE_SLACK) * self.nofly.margin
 
     def distance(self, p: Pose) -> float:
         """Distance from the point of pose p to the nearest zone."""
         key = ("distance", p[0], p[1])
         if key not in self._visible:
-            self._visible[key] = float(self.nofly.distance(np.asarray([p[:2]]))[0])
+            self._distances([p])
         return self._visible[key]
+
+    def _distances(self, poses: Sequence[Pose]) -> None:
+        """Cache `distance` of every pose, measuring the new ones in one batch."""
+        keys = list(dict.fromkeys(("distance", p[0], p[1]) for p in poses))
+        keys = [k for k in keys if k not in self._visible]
+        if keys:
+            d = self.nofly.distance(np.array([k[1:] for k in keys], dtype=float))
+            self._visible.update(zip(keys, d.tolist(), strict=True))
 
     # --- screening ----------------------------------------------------------------------------
 
@@ -530,11 +604,10 @@ def detour_lengths(
         clear = planner.clear_many(paths, [q0s[i, :2] for i in rows])
         blocked_i.append(rows[~clear])
         blocked_j.append(cols[~clear])
-    for i, j in zip(np.concatenate(blocked_i), np.concatenate(blocked_j), strict=True):
-        try:
-            out[i, j] = path_length(planner.plan(q0s[i], q1s[j], plain_known_blocked=True))
-        except PlanningError:
-            out[i, j] = np.inf
+    bi, bj = np.concatenate(blocked_i), np.concatenate(blocked_j)
+    paths = planner.detours([(q0s[i], q1s[j]) for i, j in zip(bi, bj, strict=True)])
+    for i, j, path in zip(bi, bj, paths, strict=True):
+        out[i, j] = np.inf if path is None else path_length(path)
     return out
 
 
@@ -555,8 +628,10 @@ def _screen(
     # 1. The ellipse bound, a few rows at a time.
     rows, cols = [np.empty(0, np.intp)], [np.empty(0, np.intp)]
     for s in range(0, len(q0s), _SCREEN_ROWS):
-        block = d0[s : s + _SCREEN_ROWS, None] + d1[None, :] - lengths[s : s + _SCREEN_ROWS]
-        i, j = np.nonzero(block <= (2.0 + _ELLIPSE_SLACK) * m)  # inf lengths drop out here
+        part = lengths[s : s + _SCREEN_ROWS]
+        block = d0[s : s + _SCREEN_ROWS, None] + d1[None, :] - part
+        # inf lengths (poses within the margin) have no transition to look for
+        i, j = np.nonzero((block <= (2.0 + _ELLIPSE_SLACK) * m) & np.isfinite(part))
         rows.append(i + s)
         cols.append(j)
     ii, jj = np.concatenate(rows), np.concatenate(cols)
