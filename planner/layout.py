@@ -128,17 +128,27 @@ def min_turn_layout(
             if key not in found or cost < found[key][0]:
                 found[key] = (cost, cells, directions)
     best: Layout | None = None
+    singles: list[float] = []
     for _, cells, directions in sorted(found.values(), key=lambda f: f[0])[:FINALISTS]:
+        if len(cells) == 1:  # the whole field in one direction: a single-direction candidate
+            singles.append(directions[0])
+            continue
         lanes = sweep(field, cells, directions, spacing, keep_out=keep_out, rules=rules)
         if best is None or flown(lanes) < flown(best.lanes):
             best = Layout(cells, lanes, decs[0].msa)
-    assert best is not None
     # The best single direction, sweeping only the directions that could fly as few lanes.
+    at_most = None if best is None else len(best.lanes)
     got = best_direction(
-        field, spacing, base_dirs, keep_out=keep_out, at_most=len(best.lanes), rules=rules
+        field,
+        spacing,
+        _distinct([*base_dirs, *singles]),
+        keep_out=keep_out,
+        at_most=at_most,
+        rules=rules,
     )
-    if got is not None and flown(got[1]) < flown(best.lanes):
+    if got is not None and (best is None or flown(got[1]) < flown(best.lanes)):
         return Layout((field,), got[1], decs[0].msa)
+    assert best is not None
     return best
 
 
@@ -181,10 +191,16 @@ def _layout_key(cells: Sequence[Polygon], thetas: Sequence[float]) -> tuple:
     """Equal layouts give equal keys (cells by rounded bounds and area, and their directions)."""
     return tuple(
         sorted(
-            (tuple(np.round(c.bounds, 3).tolist()), round(c.area, 1), round(th % math.pi, 6))
+            (tuple(np.round(c.bounds, 3).tolist()), round(c.area, 1), _direction_key(th))
             for c, th in zip(cells, thetas, strict=True)
         )
     )
+
+
+def _direction_key(theta: float) -> float:
+    """A sweep direction rounded for keys: directions one modulo pi give one key (pi is 0)."""
+    key = round(theta % math.pi, 6)
+    return 0.0 if key >= round(math.pi, 6) else key
 
 
 class _Budget:

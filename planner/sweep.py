@@ -1130,12 +1130,10 @@ def best_direction(
     holes = _Holes(field, keep_out)
     best: tuple[tuple[int, float, float], float, tuple[Lane, ...]] | None = None
     for theta in thetas:
-        main = (
-            None if at_most is None else _main_lanes([field], [theta], spacing, holes, rules=rules)
-        )
-        if main is not None and len(main) > at_most:
+        main = _main_lanes([field], [theta], spacing, holes, rules=rules)
+        if at_most is not None and len(main) > at_most:
             continue
-        lanes = sweep(field, [field], [theta], spacing, keep_out=keep_out, rules=rules)
+        lanes = tuple(_patch(field, [field], [theta], spacing, holes, main, COVERAGE_TARGET))
         cost = _flown_cost(lanes, theta)
         if best is None or cost < best[0]:
             best = (cost, theta, lanes)
