@@ -232,7 +232,7 @@ def _prepare(poly: Polygon) -> Polygon:
     rings = []
     for ring in [poly.exterior, *poly.interiors]:
         xy = np.asarray(ring.coords, dtype=float)[:-1, :2]
-        step = np.hypot(*(np.roll(xy, -1, axis=0) - xy).T)
+        step = np.hypot(*(_rolled(xy, 1) - xy).T)
         rings.append(xy[step > LENGTH_EPS])
     if len(rings) > 1:
         points = np.concatenate(rings)
@@ -260,15 +260,23 @@ def _insert_touching(xy: np.ndarray, points: np.ndarray) -> np.ndarray:
     return np.asarray(out)
 
 
+def _rolled(xy: np.ndarray, i: int) -> np.ndarray:
+    """The ring's points starting at point i (np.roll(xy, -i, axis=0), without its overhead)."""
+    if len(xy) == 0:
+        return xy
+    i %= len(xy)
+    return np.concatenate((xy[i:], xy[:i]))
+
+
 def _edges(xy: np.ndarray) -> np.ndarray:
     """Edge vectors of the closed ring through the points `xy` (not repeated at the end)."""
-    return np.roll(xy, -1, axis=0) - xy
+    return _rolled(xy, 1) - xy
 
 
 def _turns(xy: np.ndarray) -> np.ndarray:
     """Per vertex of a CCW ring: -1 reflex, 0 straight, +1 convex (relative angle tolerance)."""
-    e_in = xy - np.roll(xy, 1, axis=0)
-    e_out = np.roll(xy, -1, axis=0) - xy
+    e_in = xy - _rolled(xy, -1)
+    e_out = _rolled(xy, 1) - xy
     cross = e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0]
     scale = np.hypot(*e_in.T) * np.hypot(*e_out.T) * ANGLE_EPS
     return np.where(cross > scale, 1, np.where(cross < -scale, -1, 0))
@@ -334,7 +342,7 @@ def _cut_space(
     if m < 3:
         return everything
     p = np.array([(vp[i].x(), vp[i].y()) for i in range(m)])
-    q = np.roll(p, -1, axis=0)
+    q = _rolled(p, 1)
     mid = 0.5 * (p + q)
     a, e = xy[1 : n - 1], _edges(xy)[1 : n - 1]
     ee = np.maximum((e * e).sum(axis=1), LENGTH_EPS**2)
@@ -441,7 +449,7 @@ def _split_costs(
     right_c = 0.5 * (pre_c[n, cols] - pre_c[k + 1, cols] + proj_c[k, cols] - part_c)
     cost = np.minimum(left.min(axis=1), left_c) + np.minimum(right.min(axis=1), right_c)
     # Signed areas of the left piece from prefix sums of the shoelace terms.
-    nxt = np.roll(xy, -1, axis=0)
+    nxt = _rolled(xy, 1)
     cross = xy[:, 0] * nxt[:, 1] - xy[:, 1] * nxt[:, 0]
     pre_a = np.concatenate(([0.0], np.cumsum(cross)))
     p_k = xy[k]
@@ -573,7 +581,7 @@ def _faces(xy: np.ndarray, half: set[tuple[int, int]]) -> list[list[int]] | None
 
 def _ccw(xy: np.ndarray) -> bool:
     """Whether the ring through `xy` runs counter-clockwise."""
-    nxt = np.roll(xy, -1, axis=0)
+    nxt = _rolled(xy, 1)
     return float((xy[:, 0] * nxt[:, 1] - xy[:, 1] * nxt[:, 0]).sum()) > 0.0
 
 
@@ -828,7 +836,7 @@ class _Mesh:
             shapely.prepare(shape)
             env = _environment(xy)
             for i in ends:
-                cut = _best_cut(np.roll(xy, -i, axis=0), shape, env)
+                cut = _best_cut(_rolled(xy, i), shape, env)
                 # Ties go to keeping the cells merged: fewer cells, fewer turns between them.
                 if cut is not None and cut.cost < best_cost - _GAIN:
                     best_cost, best = cut.cost, (i, cut)

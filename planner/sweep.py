@@ -210,13 +210,15 @@ def _fitted_tiling(
     # A little weight everywhere spreads the rest of the slack evenly, as the plain tiling does.
     weights = weights + 1e-6 + 1e-3 * weights.max()
     lo_mu, hi_mu = 0.0, float(weights.max() * d)
-    for _ in range(60):
+    twice, y = 2.0 * weights, np.empty(n + 1)
+    for _ in range(60):  # bisection on mu (np.minimum/maximum: np.clip's overhead is most)
         mu = (lo_mu + hi_mu) / 2.0
-        if np.clip(mu / (2.0 * weights), low, d / 2.0).sum() < total:
+        np.minimum(np.maximum(np.divide(mu, twice, out=y), low, out=y), d / 2.0, out=y)
+        if y.sum() < total:
             lo_mu = mu
         else:
             hi_mu = mu
-    y = np.clip(hi_mu / (2.0 * weights), low, d / 2.0)
+    y = np.clip(hi_mu / twice, low, d / 2.0)
     y *= total / y.sum()
     centres = s_min + y[0] + np.concatenate(([0.0], np.cumsum(d / 2.0 + y[1:-1])))
     mids = (centres[1:] + centres[:-1]) / 2.0
@@ -327,12 +329,19 @@ def _band_extents(cell_f: BaseGeometry, lo: np.ndarray, hi: np.ndarray) -> _Exte
     """(tile index, t0, t1, s0, s1) of every connected piece of cell ∩ tile (rotated frame)."""
     _, t_min, _, t_max = cell_f.bounds
     # Rectangle clipping is an order of magnitude faster than a general intersection; its
-    # output may be untidy, but only the pieces' extents are used.
-    inter = [
-        _clip_rect(cell_f, a, t_min - 1.0, b, t_max + 1.0)
-        for a, b in zip(lo.tolist(), hi.tolist(), strict=True)
-    ]
-    parts, idx = shapely.get_parts(np.array(inter, dtype=object), return_index=True)
+    # output may be untidy, but only the pieces' extents are used. All tiles in one call,
+    # tile by tile where that fails.
+    try:
+        inter = _CLIP_BY_RECT(cell_f, lo, t_min - 1.0, hi, t_max + 1.0)
+    except shapely.errors.GEOSException:
+        inter = np.array(
+            [
+                _clip_rect(cell_f, a, t_min - 1.0, b, t_max + 1.0)
+                for a, b in zip(lo.tolist(), hi.tolist(), strict=True)
+            ],
+            dtype=object,
+        )
+    parts, idx = shapely.get_parts(inter, return_index=True)
     b = shapely.bounds(parts).reshape(-1, 4)
     # Slivers left where a tile edge nearly meets a cell edge parallel to the lanes (1e-3 m
     # apart on projected fields) would each cost a lane for nothing.
