@@ -32,6 +32,7 @@ from shapely.geometry.base import BaseGeometry
 from planner.dubins import dubins_pair_parts, dubins_path, dubins_words
 from planner.errors import PlanningError
 from planner.path import Pose, Segment, Straight, path_length
+from planner.workers import result, submit, workers
 
 DEFAULT_MARGIN = 1.0  # metres
 # Clearance multipliers tried in turn when no chain of clear legs is found.
@@ -54,6 +55,9 @@ _CIRCLE_SAMPLES = (64, 720)
 # Ellipse bounds compare Dubins lengths from formulas with built paths, which may be longer
 # by rounding (~1e-7 R) and dropped pieces (~1e-6 m): this fraction of the margin covers it.
 _ELLIPSE_SLACK = 0.01
+# Detours planned for a matrix from which half go to a worker process (each costs about 0.3 ms;
+# starting the worker about 10 ms).
+_SIDE_BY_SIDE = 128
 # Rows of the length matrix screened at once (bounds temporary memory).
 _SCREEN_ROWS = 512
 
@@ -285,15 +289,15 @@ class _Planner:
     def detours(self, pairs: Sequence[tuple[Pose, Pose]]) -> list[tuple[Segment, ...] | None]:
         """Steps 2 and 3 of `plan` for pairs whose plain path is blocked (None: no transition).
 
-        The legs of every pair's canonical detour, and every pair's other words, are checked
-        in one batch each: the same answers as pair by pair, without a check per path.
+        The legs of every pair's canonical detour, and the pairs themselves as legs (the first
+        clear other word), are checked in batches: the same answers as pair by pair.
         """
         pairs = [(tuple(float(v) for v in q0), tuple(float(v) for v in q1)) for q0, q1 in pairs]
         for q0, q1 in pairs:
             self.check_endpoint(q0, "start pose")
             self.check_endpoint(q1, "end pose")
         routes = [self._canonical_points(q0, q1) for q0, q1 in pairs]
-        legs = set()
+        legs = set(pairs)
         for (q0, q1), pts in zip(pairs, routes, strict=True):
             if pts is not None:
                 poses = [q0, *_vertex_poses(pts, False), q1]
@@ -303,26 +307,18 @@ class _Planner:
                     for i in range(max(0, j - _SKIP), j)
                 )
         self._check_legs(legs)
-        others, owner = [], []
         bests: list[tuple[Segment, ...] | None] = []
-        for n, ((q0, q1), pts) in enumerate(zip(pairs, routes, strict=True)):
+        for (q0, q1), pts in zip(pairs, routes, strict=True):
             best = None if pts is None else self.fly(q0, q1, pts)
-            limit = path_length(best) if best is not None else math.inf
-            words = dubins_words(q0, q1, self.radius)[1:]
-            others += [build() for length, build in words if length < limit]
-            owner += [n] * (len(others) - len(owner))
-            bests.append(best)
-        ok = self.clear_many(others, [pairs[n][0][:2] for n in owner])
-        chosen: set[int] = set()
-        for path, n, good in zip(others, owner, ok.tolist(), strict=True):
-            if good and n not in chosen:  # the shortest clear other word of the pair
-                bests[n] = path
-                chosen.add(n)
-        for n, (q0, q1) in enumerate(pairs):
+            # the pair as one leg: its plain path is blocked, so the first clear other word
+            other = self.leg(q0, q1)
+            if other is not None and (best is None or other[1] < path_length(best)):
+                best = other[0]
             for level in range(len(_CLEARANCE_STEPS)):
-                if bests[n] is not None:
+                if best is not None:
                     break  # larger clearances only make longer detours
-                bests[n] = self.detour(q0, q1, level)
+                best = self.detour(q0, q1, level)
+            bests.append(best)
         return bests
 
     def _canonical_points(self, q0: Pose, q1: Pose) -> np.ndarray | None:
@@ -605,10 +601,26 @@ def detour_lengths(
         blocked_i.append(rows[~clear])
         blocked_j.append(cols[~clear])
     bi, bj = np.concatenate(blocked_i), np.concatenate(blocked_j)
-    paths = planner.detours([(q0s[i], q1s[j]) for i, j in zip(bi, bj, strict=True)])
-    for i, j, path in zip(bi, bj, paths, strict=True):
-        out[i, j] = np.inf if path is None else path_length(path)
+    pairs = [(q0s[i], q1s[j]) for i, j in zip(bi, bj, strict=True)]
+    # Many detours: the second half in a worker process (the same lengths; rows stay together
+    # in either half, and share their routes' first legs there).
+    with workers(1 if len(pairs) >= _SIDE_BY_SIDE else 0) as pool:
+        half = len(pairs) // 2 if pool is not None else len(pairs)
+        job = submit(pool, _detour_lengths, nofly, radius, pairs[half:])
+        got = _lengths(planner.detours(pairs[:half]))
+        if half < len(pairs):
+            got += result(job, _detour_lengths, nofly, radius, pairs[half:])
+    out[bi, bj] = got
     return out
+
+
+def _lengths(paths: Sequence[tuple[Segment, ...] | None]) -> list[float]:
+    return [math.inf if p is None else path_length(p) for p in paths]
+
+
+def _detour_lengths(nofly: NoFlyMap, radius: float, pairs: list[tuple[Pose, Pose]]) -> list[float]:
+    """Lengths of `_Planner.detours` of `pairs` (inf: none), on a planner of its own."""
+    return _lengths(_Planner(nofly, radius).detours(pairs))
 
 
 def _screen(

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from concurrent.futures import Executor
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +39,7 @@ from planner.sweep import (
     single_direction_sweep,
     sweep,
 )
+from planner.workers import result, submit, workers
 
 # The field's edge directions, weighted by edge length, offered to every group of cells
 # (and, as trapezoidal starts, to the decomposition).
@@ -102,9 +104,30 @@ def min_turn_layout(
     `rules` (LaneRules) place the lanes of every candidate, so that the lanes counted are the
     lanes flown (with `rules.bridge`, pieces across a notch count once).
     """
-    base_dirs = baseline_directions(field, spacing, keep_out=keep_out, rules=rules)
+    with workers(1) as pool:
+        return _min_turn_layout(field, spacing, keep_out, rules, pool)
+
+
+def _min_turn_layout(
+    field: Polygon,
+    spacing: float,
+    keep_out: BaseGeometry | None,
+    rules: LaneRules,
+    pool: Executor | None,
+) -> Layout:
+    """`min_turn_layout`, with a worker process (if any) beside this one.
+
+    The worker finds the decompositions while this process ranks the single directions, then
+    sweeps the best single directions in full while this one searches the partitions.
+    """
     mains = main_directions(field, MAIN_DIRECTIONS)
-    decs = decompositions(field, directions=mains)
+    decs_job = submit(pool, decompositions, field, directions=mains)
+    base_dirs = baseline_directions(field, spacing, keep_out=keep_out, rules=rules)
+    decs = result(decs_job, decompositions, field, directions=mains)
+    # Without a worker the single directions are swept last, only those that can still win.
+    singles_job = submit(
+        pool, best_direction, field, spacing, base_dirs, keep_out=keep_out, rules=rules
+    )
     offered = _distinct([base_dirs[0], *mains])
     counter = LaneCounter(field, spacing, keep_out, rules=rules)
     vertices = len(field.exterior.coords) + sum(len(r.coords) for r in field.interiors)
@@ -136,16 +159,23 @@ def min_turn_layout(
         lanes = sweep(field, cells, directions, spacing, keep_out=keep_out, rules=rules)
         if best is None or flown(lanes) < flown(best.lanes):
             best = Layout(cells, lanes, decs[0].msa)
-    # The best single direction, sweeping only the directions that could fly as few lanes.
-    at_most = None if best is None else len(best.lanes)
-    got = best_direction(
-        field,
-        spacing,
-        _distinct([*base_dirs, *singles]),
-        keep_out=keep_out,
-        at_most=at_most,
-        rules=rules,
-    )
+    # The best single direction (the same whichever sweeps them: only the directions that
+    # could fly as few lanes as `best` can win).
+    if singles_job is not None and all(any(_same(s, b) for b in base_dirs) for s in singles):
+        got = result(
+            singles_job, best_direction, field, spacing, base_dirs, keep_out=keep_out, rules=rules
+        )
+    else:
+        if singles_job is not None:
+            singles_job.cancel()
+        got = best_direction(
+            field,
+            spacing,
+            _distinct([*base_dirs, *singles]),
+            keep_out=keep_out,
+            at_most=None if best is None else len(best.lanes),
+            rules=rules,
+        )
     if got is not None and (best is None or flown(got[1]) < flown(best.lanes)):
         return Layout((field,), got[1], decs[0].msa)
     assert best is not None

@@ -56,15 +56,11 @@ from __future__ import annotations
 
 import itertools
 import math
-import multiprocessing
-import os
-import sys
-import threading
 import time
 from collections import deque
-from collections.abc import Iterable, Iterator, Sequence
-from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExecutor
-from contextlib import contextmanager
+from collections.abc import Iterable, Sequence
+from concurrent.futures import BrokenExecutor, Executor, Future
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -77,9 +73,10 @@ from planner.altitude import edges_min_altitude, min_altitude, ring_edges
 from planner.errors import PlanningError
 from planner.path import Pose, path_length
 from planner.plan import PlanOptions, plan_coverage
-from planner.progress import quiet, report, within
+from planner.progress import report, within
 from planner.route import Route
 from planner.tolerance import ANGLE_EPS, AREA_EPS, EPS, LENGTH_EPS
+from planner.workers import workers
 
 SEARCHES = ("dfs", "bfs")
 # A pair's larger χ must fall by more than this (1 mm of estimated flight) for a cut to count:
@@ -1526,31 +1523,9 @@ def _plan_cell(
     return route, None
 
 
-@contextmanager
-def _workers() -> Iterator[Executor | None]:
-    """Worker processes for planning cell routes side by side (None: plan them in turn).
-
-    Forked from this process (they start at once and re-run nothing), so only on Linux and
-    only while this process runs no other thread (a fork copies no thread, and a lock one
-    held would stay locked); at most _WORKERS, none on a single core or where processes
-    cannot be started.
-    """
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    n = min(_WORKERS, cores or 1)
-    if n < 2 or not sys.platform.startswith("linux") or threading.active_count() > 1:
-        yield None
-        return
-    try:
-        pool = ProcessPoolExecutor(n, multiprocessing.get_context("fork"), initializer=quiet)
-    except (OSError, ValueError):
-        yield None
-        return
-    try:
-        yield pool
-    finally:
-        # routes not started are dropped; one started and not taken (a candidate rejected
-        # before it) is waited for, so that no thread of the pool outlives the block
-        pool.shutdown(wait=True, cancel_futures=True)
+def _workers() -> AbstractContextManager[Executor | None]:
+    """Worker processes for planning cell routes side by side (None: plan them in turn)."""
+    return workers(_WORKERS)
 
 
 class _Routes:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -260,3 +261,34 @@ def test_matrix_agrees_with_transitions():
     for i, j in np.argwhere(got == plain)[:25]:
         a, b = tuple(q0[i]), tuple(q1[j])
         assert safe_transition(a, b, R, nofly) == dubins_path(a, b, R)
+
+
+def test_detours_in_a_worker_are_the_detours_in_turn(monkeypatch):
+    # Half of a matrix's detours planned in a worker process give the same lengths as all
+    # planned here, bit for bit.
+    import planner.detour as detour
+    from planner.workers import cores
+
+    rng = np.random.default_rng(11)
+    zones = [random_zone(rng) for _ in range(3)]
+    nofly = NoFlyMap(zones, R)
+    q0 = random_poses(rng, nofly, 40, 5.0)
+    q1 = random_poses(rng, nofly, 40, 5.0)
+    plain = dubins_lengths(q0, q1, R)
+    jobs = []
+    real = detour.submit
+
+    def spy(pool, fn, *args):
+        jobs.append(real(pool, fn, *args))
+        return jobs[-1]
+
+    monkeypatch.setattr(detour, "submit", spy)
+    monkeypatch.setattr(detour, "_SIDE_BY_SIDE", 2)
+    split = detour_lengths(q0, q1, R, nofly, plain)
+    monkeypatch.setattr(detour, "_SIDE_BY_SIDE", 10**9)
+    alone = detour_lengths(q0, q1, R, nofly, plain)
+    assert np.array_equal(split, alone)
+    assert np.count_nonzero(split != plain) > 20  # detours on both sides of the split
+    if cores() > 1 and sys.platform.startswith("linux"):
+        assert jobs[0] is not None and jobs[0].done() and jobs[0].exception() is None
+    assert jobs[1] is None

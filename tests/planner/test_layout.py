@@ -171,6 +171,37 @@ def test_the_same_field_gives_the_same_layout():
     assert [c.wkt for c in a.cells] == [c.wkt for c in b.cells]
 
 
+@pytest.mark.parametrize("name", ["thesis-comb-holes", "farm-150ha-u-two-holes"])
+def test_the_layout_with_a_worker_is_the_layout_in_turn(name, monkeypatch):
+    # The decompositions and the single directions' sweeps made in a worker process while
+    # this one ranks directions and searches give the layout made all here, bit for bit.
+    import contextlib
+    import sys
+
+    import planner.layout as layout
+    from planner.workers import cores
+
+    field, d, keep_out = bench(name)
+    rules = PlanOptions(d, 45.0).lane_rules
+    jobs = []
+    real = layout.submit
+
+    def spy(pool, fn, *args, **kwargs):
+        jobs.append(real(pool, fn, *args, **kwargs))
+        return jobs[-1]
+
+    monkeypatch.setattr(layout, "submit", spy)
+    side = min_turn_layout(field, d, keep_out, rules)
+    monkeypatch.setattr(layout, "workers", lambda n: contextlib.nullcontext(None))
+    alone = min_turn_layout(field, d, keep_out, rules)
+    assert side.lanes == alone.lanes and side.msa == alone.msa
+    assert [c.wkb for c in side.cells] == [c.wkb for c in alone.cells]
+    if cores() > 1 and sys.platform.startswith("linux"):
+        assert len(jobs) == 4 and all(j is not None and j.done() for j in jobs[:2])
+        assert not any(j.cancelled() or j.exception() for j in jobs[:2])
+    assert jobs[2:] == [None, None]
+
+
 def test_the_baseline_layout_is_the_single_direction_sweep():
     field, d, _ = bench("vm25-03")
     theta, lanes = single_direction_sweep(field, d)

@@ -366,7 +366,7 @@ def test_team_plan_in_worker_processes_is_the_plan_in_turn(small_team, monkeypat
     field, starts, opts, tp = small_team
     with team._workers() as pool:
         assert (pool is not None) == (len(os.sched_getaffinity(0)) > 1)
-    monkeypatch.setattr(team, "_WORKERS", 1)
+    monkeypatch.setattr(team, "_WORKERS", 0)
     with team._workers() as pool:
         assert pool is None
     alone = plan_team(field, starts, opts, k_samples=K_PLAN)

@@ -1,0 +1,96 @@
+"""Worker processes forked from this one, for planning steps that can run side by side.
+
+A step handed to a worker gives the same result as the step made in turn; the workers only
+save time. Forked (they start at once and re-run nothing), so only on Linux, only while this
+process runs no other thread (a fork copies no thread, and a lock one held would stay locked)
+and never from a worker itself (its cores are taken). Everywhere else `workers` gives None and
+the caller does the work in turn.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import pickle
+import sys
+import threading
+from collections.abc import Callable, Iterator
+from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExecutor
+from contextlib import contextmanager
+from typing import Any, TypeVar
+
+from planner.progress import quiet
+
+T = TypeVar("T")
+
+_in_worker = False
+
+
+def _start_worker() -> None:
+    """A new worker: no pools of its own, and no progress reports (they would write over the
+    parent's progress line)."""
+    global _in_worker
+    _in_worker = True
+    quiet()
+
+
+def cores() -> int:
+    """The cores this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+@contextmanager
+def workers(limit: int) -> Iterator[Executor | None]:
+    """Up to `limit` worker processes, at most one per core (None: do the work in turn).
+
+    None on a single core, off Linux, in a process running other threads, in a worker, or
+    where processes cannot be started. On leaving, steps not started are dropped and started
+    ones waited for, so that no thread or process of the pool outlives the block.
+    """
+    n = min(limit, cores())
+    if (
+        n < 1
+        or cores() < 2
+        or _in_worker
+        or not sys.platform.startswith("linux")
+        or threading.active_count() > 1
+    ):
+        yield None
+        return
+    try:
+        pool = ProcessPoolExecutor(
+            n, multiprocessing.get_context("fork"), initializer=_start_worker
+        )
+    except (OSError, ValueError):
+        yield None
+        return
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def submit(pool: Executor | None, fn: Callable[..., T], *args: Any, **kwargs: Any) -> Future | None:
+    """fn(*args, **kwargs) started in the pool (None without a pool, or if it is broken)."""
+    if pool is None:
+        return None
+    try:
+        return pool.submit(fn, *args, **kwargs)
+    except (BrokenExecutor, RuntimeError):
+        return None
+
+
+def result(future: Future | None, fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+    """The result of the `submit(pool, fn, *args, **kwargs)` that gave `future`.
+
+    Made here, in turn, if it was never started (no pool, cancelled, not picklable) or its
+    worker died.
+    """
+    if future is not None and not future.cancelled():
+        try:
+            return future.result()
+        except (BrokenExecutor, pickle.PicklingError):
+            pass
+    return fn(*args, **kwargs)

@@ -1,0 +1,57 @@
+"""Worker processes: forked only where that is safe, and a step's result whoever makes it."""
+
+from __future__ import annotations
+
+import sys
+import threading
+from concurrent.futures import Future
+
+import pytest
+
+from planner.workers import cores, result, submit, workers
+
+FORKS = cores() > 1 and sys.platform.startswith("linux")
+
+
+def _pool_inside() -> bool:
+    with workers(1) as pool:
+        return pool is not None
+
+
+def test_a_pool_where_it_can_fork_and_none_inside_a_worker() -> None:
+    with workers(1) as pool:
+        assert (pool is not None) == FORKS
+        if pool is not None:
+            # a worker's cores are taken: its steps run in turn
+            assert pool.submit(_pool_inside).result(timeout=30) is False
+    with workers(0) as pool:
+        assert pool is None
+
+
+def test_no_pool_while_another_thread_runs() -> None:
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
+    try:
+        with workers(1) as pool:
+            assert pool is None
+    finally:
+        stop.set()
+        other.join(5)
+
+
+@pytest.mark.skipif(not FORKS, reason="workers fork on Linux with two cores or more")
+def test_result_comes_from_the_worker_or_is_made_here() -> None:
+    with workers(1) as pool:
+        job = submit(pool, pow, 2, 10)
+        assert job is not None
+        assert result(job, pow, 2, 10) == 1024
+        assert job.done()
+    # no pool, a cancelled step, a step the pool can no longer take: made here
+    assert submit(None, pow, 2, 3) is None
+    assert result(None, pow, 2, 3) == 8
+    cancelled: Future = Future()
+    cancelled.cancel()
+    assert result(cancelled, pow, 3, 2) == 9
+    assert submit(pool, pow, 2, 3) is None  # shut down
+    assert result(submit(pool, pow, 2, 3), pow, 2, 3) == 8
