@@ -8,6 +8,10 @@ Akella's published final decompositions (anchors.csv beside the fields). The bas
 lanes inside the field; ours fly across gaps outside it where that saves a transect
 (PlanOptions.bridge); "nobr" is ours with --no-bridge, every transect inside the field too.
 
+Then issue #3's speed bar: every field of the thesis's size (at most 30 vertices counting its
+holes', at most 200 transects flown) plans with min-turn in at most 1 s, judged on the median
+of 3 runs; the slowest fields are listed first.
+
 Then issue #3's bar "path length on convex fields within 1.25x of (area / d + the Dubins lower
 bound of the turns)", on the convex fields: the bench fields whose field polygon is convex (its
 convex hull's area equals its area to CONVEX_TOL relative), without holes and without no-fly
@@ -72,6 +76,13 @@ from planner.route import Route  # noqa: E402
 DEFAULT_FIELDS = ROOT.parent / "shared" / "bench" / "fields"
 EXAMPLE_CONVEX = ROOT / "examples" / "farm-convex.geojson"
 PATH_BAR = 1.25  # issue #3: path length on convex fields within this factor of the bound
+# issue #3: fields of the thesis's size (at most SPEED_VERTICES vertices, SPEED_LANES lanes) plan
+# in at most SPEED_BAR seconds; judged on the median of SPEED_RUNS runs (this machine's timing
+# drifts by tens of per cent between runs)
+SPEED_BAR = 1.0
+SPEED_VERTICES = 30
+SPEED_LANES = 200
+SPEED_RUNS = 3
 CONVEX_TOL = 1e-6  # relative: convex hull area == area
 
 
@@ -140,7 +151,40 @@ def path_bound(field: Polygon, opts: PlanOptions, route: Route) -> dict:
 def run_field(path: Path) -> dict:
     """Both strategies on one field, from the field's south-west corner."""
     job = load([path])
-    return run_job(path.stem, list(job.fields), job.nofly, job.field_properties[0])
+    row = run_job(path.stem, list(job.fields), job.nofly, job.field_properties[0])
+    row["vertices"] = sum(len(r.coords) - 1 for f in job.fields for r in (f.exterior, *f.interiors))
+    return row
+
+
+def print_speed_bar(rows: list[dict], paths: list[Path]) -> None:
+    """Issue #3's speed bar: the min-turn plan of each thesis-size field, median of runs."""
+    print()
+    print(
+        f"speed bar: fields with <= {SPEED_VERTICES} vertices and <= {SPEED_LANES} lanes plan "
+        f"in <= {SPEED_BAR:g} s (min-turn, median of {SPEED_RUNS} runs)"
+    )
+    times = []
+    for r, path in zip(rows, paths, strict=True):
+        if r["vertices"] > SPEED_VERTICES or r["min-turn"]["transects"] > SPEED_LANES:
+            continue
+        job = load([path])
+        props = job.field_properties[0]
+        opts = PlanOptions(props["lane_spacing_m"], props["turn_radius_m"])
+        minx, miny = job.fields[0].bounds[:2]
+        runs = [r["min-turn"]["runtime_s"]]
+        for _ in range(SPEED_RUNS - 1):
+            t0 = time.perf_counter()
+            plan_coverage(
+                list(job.fields), (minx - 100.0, miny - 100.0, 0.0), opts, nofly=job.nofly
+            )
+            runs.append(time.perf_counter() - t0)
+        times.append((statistics.median(runs), max(runs), r["field"], r["vertices"]))
+    for med, worst, name, vertices in sorted(times, reverse=True):
+        print(f"  {name:34} {vertices:4d} vertices  median {med:5.2f} s  max {worst:5.2f} s")
+    worst = max(t[0] for t in times) if times else 0.0
+    over = sum(t[0] > SPEED_BAR for t in times)
+    verdict = "PASS" if over == 0 else "FAIL"
+    print(f"  {len(times)} fields, slowest median {worst:.2f} s, {over} over the bar: {verdict}")
 
 
 def run_job(name: str, fields: list[Polygon], nofly: tuple | list, props: dict) -> dict:
@@ -303,6 +347,7 @@ def main() -> int:
     if msa:
         print(f"MSA ours / Agarwal-Akella final, mean over {len(msa)}: {statistics.mean(msa):.3f}")
     print(f"max runtime ours: {max(r['min-turn']['runtime_s'] for r in rows):.2f} s")
+    print_speed_bar(rows, paths)
 
     # issue #3: the convex bench fields, the example (unless a copy of one) and synthetic ones
     extra: list[dict] = []
