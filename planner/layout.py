@@ -16,8 +16,8 @@ counted with the aircraft's LaneRules: with bridges, a lane across a notch count
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from concurrent.futures import Executor
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +26,7 @@ from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
 from planner.altitude import altitude, ring_edges
-from planner.decompose import decompositions
+from planner.decompose import Decomposition, decompositions
 from planner.progress import report
 from planner.sweep import (
     DIRECTION_TOL,
@@ -35,11 +35,12 @@ from planner.sweep import (
     LaneCounter,
     LaneRules,
     baseline_directions,
-    best_direction,
+    best_sweep,
+    direction_sweep,
     single_direction_sweep,
     sweep,
 )
-from planner.workers import result, submit, workers
+from planner.workers import result, stop_speculation, stopping, submit, taken, workers
 
 # The field's edge directions, weighted by edge length, offered to every group of cells
 # (and, as trapezoidal starts, to the decomposition).
@@ -117,17 +118,15 @@ def _min_turn_layout(
 ) -> Layout:
     """`min_turn_layout`, with a worker process (if any) beside this one.
 
-    The worker finds the decompositions while this process ranks the single directions, then
-    sweeps the best single directions in full while this one searches the partitions.
+    The worker finds the decompositions while this process ranks the single directions; then
+    it searches every other partition ahead of this process, which replays that search from
+    the lane counts the worker made (the same moves, the same budget spent); then both sweep
+    the best single directions. Whoever makes a step, the layout is the same.
     """
     mains = main_directions(field, MAIN_DIRECTIONS)
     decs_job = submit(pool, decompositions, field, directions=mains)
     base_dirs = baseline_directions(field, spacing, keep_out=keep_out, rules=rules)
     decs = result(decs_job, decompositions, field, directions=mains)
-    # Without a worker the single directions are swept last, only those that can still win.
-    singles_job = submit(
-        pool, best_direction, field, spacing, base_dirs, keep_out=keep_out, rules=rules
-    )
     offered = _distinct([base_dirs[0], *mains])
     counter = LaneCounter(field, spacing, keep_out, rules=rules)
     vertices = len(field.exterior.coords) + sum(len(r.coords) for r in field.interiors)
@@ -135,21 +134,36 @@ def _min_turn_layout(
     found: dict[tuple, tuple[Cost, tuple[Polygon, ...], tuple[float, ...]]] = {}
     # The decomposition first, then the other partitions, smaller (cheaper) ones first.
     order = [0] + sorted(range(1, len(decs)), key=lambda i: (len(decs[i].cells), i))
+    searched = [i for i in order if i == 0 or len(decs[i].cells) <= MAX_CELLS]
+    ahead: dict[int, Future | None] = {}
     for done, i in enumerate(order):
         report("decomposition", done, len(order))
         dec = decs[i]
         if budget.spent:
             break
-        if i > 0 and len(dec.cells) > MAX_CELLS:
+        if i not in searched:
             continue
-        search = _Search(dec.cells, dec.thetas, counter, offered, budget)
-        # From the cells' own directions, and from all in the baseline's.
-        for start in (dec.thetas, (base_dirs[0],) * len(dec.cells)):
-            cost, thetas = search.descend(start)
-            cells, directions = search.layout(thetas)
+        counts = taken(ahead.pop(i, None))
+        if counts is None and pool is not None:
+            # searched here: the worker meanwhile searches the next one, with at most the
+            # budget left now (this process has no more when it gets there)
+            k = searched.index(i) + 1
+            if k < len(searched):
+                j = searched[k]
+                args = (decs[j], base_dirs[0], offered, budget.left)
+                ahead[j] = submit(pool, _partition_counts, *args, field, spacing, keep_out, rules)
+        search = _Search(dec.cells, dec.thetas, counter, offered, budget, counts)
+        for cost, cells, directions in _descents(search, dec, base_dirs[0]):
             key = _layout_key(cells, directions)
             if key not in found or cost < found[key][0]:
                 found[key] = (cost, cells, directions)
+    stop_speculation()
+    # The single directions' full sweeps: the worker starts them in order, this process
+    # takes them from the end once the finalists give it a lane count to beat.
+    sweep_jobs = [
+        (th, submit(pool, direction_sweep, field, th, spacing, keep_out=keep_out, rules=rules))
+        for th in base_dirs
+    ]
     best: Layout | None = None
     singles: list[float] = []
     for _, cells, directions in sorted(found.values(), key=lambda f: f[0])[:FINALISTS]:
@@ -159,27 +173,61 @@ def _min_turn_layout(
         lanes = sweep(field, cells, directions, spacing, keep_out=keep_out, rules=rules)
         if best is None or flown(lanes) < flown(best.lanes):
             best = Layout(cells, lanes, decs[0].msa)
-    # The best single direction (the same whichever sweeps them: only the directions that
-    # could fly as few lanes as `best` can win).
-    if singles_job is not None and all(any(_same(s, b) for b in base_dirs) for s in singles):
-        got = result(
-            singles_job, best_direction, field, spacing, base_dirs, keep_out=keep_out, rules=rules
-        )
-    else:
-        if singles_job is not None:
-            singles_job.cancel()
-        got = best_direction(
-            field,
-            spacing,
-            _distinct([*base_dirs, *singles]),
-            keep_out=keep_out,
-            at_most=None if best is None else len(best.lanes),
-            rules=rules,
-        )
+    at_most = None if best is None else len(best.lanes)
+    swept: dict[float, tuple[Lane, ...] | None] = {}
+    for th, job in reversed(sweep_jobs):
+        if job is None or job.cancel():
+            swept[th] = direction_sweep(
+                field, th, spacing, keep_out=keep_out, rules=rules, at_most=at_most
+            )
+    for th, job in sweep_jobs:
+        if th not in swept:
+            swept[th] = result(
+                job, direction_sweep, field, th, spacing, keep_out=keep_out, rules=rules
+            )
+    dirs = _distinct([*base_dirs, *singles])
+    for th in dirs:
+        if th not in swept:
+            swept[th] = direction_sweep(
+                field, th, spacing, keep_out=keep_out, rules=rules, at_most=at_most
+            )
+    # The best single direction: the same whichever swept which (a direction whose main
+    # lanes are more than `at_most` cannot win, swept or not).
+    got = best_sweep([(th, swept[th]) for th in dirs], at_most)
     if got is not None and (best is None or flown(got[1]) < flown(best.lanes)):
         return Layout((field,), got[1], decs[0].msa)
     assert best is not None
     return best
+
+
+def _descents(
+    search: _Search, dec: Decomposition, baseline: float
+) -> list[tuple[Cost, tuple[Polygon, ...], tuple[float, ...]]]:
+    """A partition's layouts: descents from its cells' own directions and from the
+    baseline's direction for all; (cost, cells, directions) each."""
+    out = []
+    for start in (dec.thetas, (baseline,) * len(dec.cells)):
+        cost, thetas = search.descend(start)
+        out.append((cost, *search.layout(thetas)))
+    return out
+
+
+def _partition_counts(
+    dec: Decomposition,
+    baseline: float,
+    offered: Sequence[float],
+    left: int,
+    field: Polygon,
+    spacing: float,
+    keep_out: BaseGeometry | None,
+    rules: LaneRules,
+) -> dict:
+    """In a worker: the lane counts a partition's `_descents` make with `left` lanes of
+    budget, or until `stopping` (no longer wanted)."""
+    counter = LaneCounter(field, spacing, keep_out, rules=rules)
+    search = _Search(dec.cells, dec.thetas, counter, offered, _Budget(left, stopping))
+    _descents(search, dec, baseline)
+    return search.counts
 
 
 def main_directions(field: Polygon, count: int) -> list[float]:
@@ -234,10 +282,11 @@ def _direction_key(theta: float) -> float:
 
 
 class _Budget:
-    """Work left to the search, in lanes counted."""
+    """Work left to the search, in lanes counted (`stop`: also spent once it says so)."""
 
-    def __init__(self, lanes: int) -> None:
+    def __init__(self, lanes: int, stop: Callable[[], bool] | None = None) -> None:
         self.left = lanes
+        self.stop = stop
 
     def spend(self, lanes: int) -> None:
         """Count one evaluation that counted `lanes` lanes."""
@@ -246,7 +295,7 @@ class _Budget:
     @property
     def spent(self) -> bool:
         """Nothing left."""
-        return self.left <= 0
+        return self.left <= 0 or (self.stop is not None and self.stop())
 
 
 class _Search:
@@ -259,7 +308,10 @@ class _Search:
         counter: LaneCounter,
         offered: Sequence[float],
         budget: _Budget,
+        known: dict | None = None,
     ) -> None:
+        """`known`: the `counts` of a search of the same partition made elsewhere (a worker):
+        taken instead of counting again, the budget spent as if counted here."""
         self.cells = list(cells)
         self.own = [th % math.pi for th in own]  # each cell's minimum-altitude direction
         self.counter = counter
@@ -267,7 +319,13 @@ class _Search:
         self.budget = budget
         self.nbrs = self._neighbours()
         self._cost: dict[tuple[tuple[int, ...], float], Cost] = {}
+        self._known = known or {}
         self._poly: dict[tuple[int, ...], BaseGeometry] = {}
+
+    @property
+    def counts(self) -> dict:
+        """The lane counts made so far (for `known`)."""
+        return self._cost
 
     def _neighbours(self) -> list[list[int]]:
         """Per cell, the cells sharing a stretch of boundary with it, sorted."""
@@ -318,7 +376,8 @@ class _Search:
         """Main lanes and their length of one component swept in direction theta."""
         key = (comp, round(theta % math.pi, 9))
         if key not in self._cost:
-            count, length = self.counter.count(self.polygon(comp), theta)
+            got = self._known.get(key)
+            count, length = self.counter.count(self.polygon(comp), theta) if got is None else got
             self.budget.spend(count)
             self._cost[key] = (count, length)
         return self._cost[key]

@@ -1137,15 +1137,55 @@ def best_direction(
     """
     _check_spacing(spacing)
     holes = _Holes(field, keep_out)
-    best: tuple[tuple[int, float, float], float, tuple[Lane, ...]] | None = None
-    for theta in thetas:
-        main = _main_lanes([field], [theta], spacing, holes, rules=rules)
-        if at_most is not None and len(main) > at_most:
-            continue
-        lanes = tuple(_patch(field, [field], [theta], spacing, holes, main, COVERAGE_TARGET))
-        cost = _flown_cost(lanes, theta)
-        if best is None or cost < best[0]:
-            best = (cost, theta, lanes)
-    if best is None or (at_most is not None and len(best[2]) > at_most):
+    return best_sweep(
+        [(th, _direction_sweep(field, th, spacing, holes, rules, at_most)) for th in thetas],
+        at_most,
+    )
+
+
+def direction_sweep(
+    field: Polygon,
+    theta: float,
+    spacing: float,
+    *,
+    keep_out: BaseGeometry | None = None,
+    rules: LaneRules = PLAIN_RULES,
+    at_most: int | None = None,
+) -> tuple[Lane, ...] | None:
+    """The full sweep of the whole field in direction theta (`sweep` of the field as one
+    cell); None if its main lanes alone are more than `at_most`."""
+    _check_spacing(spacing)
+    return _direction_sweep(field, theta, spacing, _Holes(field, keep_out), rules, at_most)
+
+
+def _direction_sweep(
+    field: Polygon,
+    theta: float,
+    spacing: float,
+    holes: _Holes,
+    rules: LaneRules,
+    at_most: int | None,
+) -> tuple[Lane, ...] | None:
+    main = _main_lanes([field], [theta], spacing, holes, rules=rules)
+    if at_most is not None and len(main) > at_most:
         return None
-    return best[1], best[2]
+    return tuple(_patch(field, [field], [theta], spacing, holes, main, COVERAGE_TARGET))
+
+
+def best_sweep(
+    sweeps: Sequence[tuple[float, tuple[Lane, ...] | None]], at_most: int | None = None
+) -> tuple[float, tuple[Lane, ...]] | None:
+    """Of (theta, lanes) sweeps of one field (lanes None: not swept), the `best_direction`:
+    fewest lanes, then less lane length, then the smaller angle; None if it flies more than
+    `at_most` lanes.
+
+    A direction left unswept because its main lanes were more than `at_most`, or swept though
+    they were, gives the same answer: it flies more than `at_most` either way.
+    """
+    got = [(_flown_cost(lanes, th), th, lanes) for th, lanes in sweeps if lanes is not None]
+    if not got:
+        return None
+    _, theta, lanes = min(got, key=lambda g: g[0])
+    if at_most is not None and len(lanes) > at_most:
+        return None
+    return theta, lanes

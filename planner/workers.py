@@ -24,6 +24,9 @@ from planner.progress import quiet
 T = TypeVar("T")
 
 _in_worker = False
+# Set when the steps polling `stopping` in the current pool's workers are no longer wanted;
+# made before the pool forks, so that its workers share it.
+_stop: Any = None
 
 
 def _start_worker() -> None:
@@ -59,17 +62,30 @@ def workers(limit: int) -> Iterator[Executor | None]:
     ):
         yield None
         return
+    global _stop
+    context = multiprocessing.get_context("fork")
     try:
-        pool = ProcessPoolExecutor(
-            n, multiprocessing.get_context("fork"), initializer=_start_worker
-        )
+        _stop = context.Event()
+        pool = ProcessPoolExecutor(n, context, initializer=_start_worker)
     except (OSError, ValueError):
         yield None
         return
     try:
         yield pool
     finally:
+        stop_speculation()
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def stop_speculation() -> None:
+    """Tell the steps running in the workers that poll `stopping` to end: not wanted."""
+    if _stop is not None:
+        _stop.set()
+
+
+def stopping() -> bool:
+    """In a worker: whether the step it runs is no longer wanted (`stop_speculation`)."""
+    return _in_worker and _stop is not None and _stop.is_set()
 
 
 def submit(pool: Executor | None, fn: Callable[..., T], *args: Any, **kwargs: Any) -> Future | None:
@@ -94,3 +110,14 @@ def result(future: Future | None, fn: Callable[..., T], *args: Any, **kwargs: An
         except (BrokenExecutor, pickle.PicklingError):
             pass
     return fn(*args, **kwargs)
+
+
+def taken(future: Future | None) -> Any:
+    """The result of a step started in a worker; None if it had not started (it is cancelled:
+    the caller makes it) or its worker died. Waits for a step that is running."""
+    if future is None or future.cancel():
+        return None
+    try:
+        return future.result()
+    except (BrokenExecutor, pickle.PicklingError):
+        return None

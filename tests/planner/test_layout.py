@@ -187,19 +187,26 @@ def test_the_layout_with_a_worker_is_the_layout_in_turn(name, monkeypatch):
     real = layout.submit
 
     def spy(pool, fn, *args, **kwargs):
-        jobs.append(real(pool, fn, *args, **kwargs))
-        return jobs[-1]
+        jobs.append((fn.__name__, real(pool, fn, *args, **kwargs)))
+        return jobs[-1][1]
 
     monkeypatch.setattr(layout, "submit", spy)
     side = min_turn_layout(field, d, keep_out, rules)
+    made = len(jobs)
     monkeypatch.setattr(layout, "workers", lambda n: contextlib.nullcontext(None))
     alone = min_turn_layout(field, d, keep_out, rules)
     assert side.lanes == alone.lanes and side.msa == alone.msa
     assert [c.wkb for c in side.cells] == [c.wkb for c in alone.cells]
+    assert all(job is None for _, job in jobs[made:])
+    side_jobs = [job for _, job in jobs[:made]]
     if cores() > 1 and sys.platform.startswith("linux"):
-        assert len(jobs) == 4 and all(j is not None and j.done() for j in jobs[:2])
-        assert not any(j.cancelled() or j.exception() for j in jobs[:2])
-    assert jobs[2:] == [None, None]
+        assert all(job is not None and job.done() for job in side_jobs)
+        assert not any(job.exception() for job in side_jobs if not job.cancelled())
+        names = [name for name, _ in jobs[:made]]
+        assert names[0] == "decompositions" and "direction_sweep" in names
+        # a partition searched in the worker, its counts taken here
+        searched = [job for name, job in jobs[:made] if name == "_partition_counts"]
+        assert any(not job.cancelled() and job.result() for job in searched)
 
 
 def test_the_baseline_layout_is_the_single_direction_sweep():

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 from concurrent.futures import Future
 
 import pytest
 
-from planner.workers import cores, result, submit, workers
+from planner.workers import cores, result, stop_speculation, stopping, submit, taken, workers
 
 FORKS = cores() > 1 and sys.platform.startswith("linux")
 
@@ -55,3 +56,25 @@ def test_result_comes_from_the_worker_or_is_made_here() -> None:
     assert result(cancelled, pow, 3, 2) == 9
     assert submit(pool, pow, 2, 3) is None  # shut down
     assert result(submit(pool, pow, 2, 3), pow, 2, 3) == 8
+
+
+def _until_stopped(seconds: float) -> bool:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        if stopping():
+            return True
+        time.sleep(0.005)
+    return False
+
+
+@pytest.mark.skipif(not FORKS, reason="workers fork on Linux with two cores or more")
+def test_a_step_no_longer_wanted_is_told_to_stop() -> None:
+    assert not stopping()  # never in the process that made the pool
+    with workers(1) as pool:
+        job = submit(pool, _until_stopped, 20.0)
+        queued = submit(pool, pow, 2, 5)
+        time.sleep(0.2)
+        stop_speculation()
+        assert job.result(timeout=10) is True
+        assert taken(queued) in (None, 32)  # cancelled before it started, or its result
+    assert not stopping()
