@@ -99,9 +99,36 @@ def decompositions(
     (the best start's before phase 2 too) and the starts themselves (trapezoids and
     Hertel-Mehlhorn), then for every angle in `directions` a trapezoidal start along it,
     re-optimised from the cut ends (phase 1). They cost more altitude but may fly fewer
-    lanes: the layout chooses.
+    lanes: the layout chooses. (`minimum_altitude_partitions`, `partition_along` and
+    `merged` are the three steps, for callers that make them side by side.)
     """
     start = time.perf_counter()
+    found = minimum_altitude_partitions(poly, bool(directions), time_budget_s, start)
+    along = [partition_along(poly, d, _share(start, time_budget_s, 1)) for d in directions]
+    return merged(poly, found, along)
+
+
+@dataclass(frozen=True)
+class Partitions:
+    """`minimum_altitude_partitions`: the decomposition and the other partitions on the way."""
+
+    best: Decomposition
+    others: tuple[tuple[Polygon, ...], ...]
+
+
+def minimum_altitude_partitions(
+    poly: Polygon,
+    before_phase_2: bool = False,
+    time_budget_s: float | None = None,
+    start: float | None = None,
+) -> Partitions:
+    """The minimum-altitude decomposition (Algorithm 2 from the trapezoidal and the
+    Hertel-Mehlhorn starts) and, as others, each start's re-optimised result and the starts
+    themselves (with `before_phase_2` or two starts, the best start's phase-1 result first).
+
+    `time_budget_s` counts from `start` (perf_counter; default now).
+    """
+    start = time.perf_counter() if start is None else start
     poly = _prepare(poly)
     n_vertices = len(poly.exterior.coords) + sum(len(r.coords) for r in poly.interiors)
     max_steps = _STEPS_PER_VERTEX * n_vertices
@@ -120,7 +147,7 @@ def decompositions(
         runs.append((mesh.msa(), len(mesh.rings), i, mesh, initial))
     runs.sort(key=lambda run: run[:3])
     others: list[tuple[Polygon, ...]] = []
-    if len(runs) > 1 or directions:
+    if len(runs) > 1 or before_phase_2:
         # The best start's phase-1 result, before phase 2 changes it.
         others.append(tuple(runs[0][3].polygons()))
     runs[0][3].reoptimise(_share(start, time_budget_s, 1), max_steps, every_reflex=True)
@@ -143,40 +170,56 @@ def decompositions(
     if best is None:
         raise PlanningError("decomposition failed: no exact partition of the polygon was found")
     msa, _, cells, found, initial_msa, initial_cells = best
-    out = [
-        Decomposition(
-            cells=cells,
-            thetas=tuple(theta for _, theta in found),
-            msa=msa,
-            initial_msa=initial_msa,
-            initial_cells=initial_cells,
-        )
-    ]
+    decomposition = Decomposition(
+        cells=cells,
+        thetas=tuple(theta for _, theta in found),
+        msa=msa,
+        initial_msa=initial_msa,
+        initial_cells=initial_cells,
+    )
     others += [tuple(run[3].polygons()) for run in runs] + [run[4][2] for run in runs]
-    for direction in directions:
-        gap = (float(direction) - theta) % math.pi
-        if min(gap, math.pi - gap) <= _PARALLEL:
-            continue  # the first start already runs along it
-        mesh = _Mesh.from_trapezoids(poly, float(direction))
-        if mesh is None:
-            continue
-        mesh.reoptimise(_share(start, time_budget_s, 1), max_steps, every_reflex=False)
-        others.append(tuple(mesh.polygons()))
-    seen = {_partition_key(cells)}
-    for cand in others:
+    return Partitions(decomposition, tuple(others))
+
+
+def partition_along(
+    poly: Polygon, direction: float, deadline: float | None = None
+) -> tuple[Polygon, ...] | None:
+    """A trapezoidal start along `direction`, re-optimised from the cut ends (phase 1);
+    None if it runs along the minimum-altitude direction (the decomposition's own start)."""
+    poly = _prepare(poly)
+    n_vertices = len(poly.exterior.coords) + sum(len(r.coords) for r in poly.interiors)
+    _, theta = edges_min_altitude(_polygon_edges(poly))
+    gap = (float(direction) - theta) % math.pi
+    if min(gap, math.pi - gap) <= _PARALLEL:
+        return None
+    mesh = _Mesh.from_trapezoids(poly, float(direction))
+    if mesh is None:
+        return None
+    mesh.reoptimise(deadline, _STEPS_PER_VERTEX * n_vertices, every_reflex=False)
+    return tuple(mesh.polygons())
+
+
+def merged(
+    poly: Polygon, found: Partitions, along: Sequence[tuple[Polygon, ...] | None]
+) -> tuple[Decomposition, ...]:
+    """The decomposition, then the other partitions and those `along` directions, in order,
+    each once and only if it partitions `poly`."""
+    poly = _prepare(poly)
+    out = [found.best]
+    seen = {_partition_key(found.best.cells)}
+    for cand in [*found.others, *(a for a in along if a is not None)]:
         key = _partition_key(cand)
         if key in seen or not _partitions(poly, cand):
             continue
         seen.add(key)
-        found = [edges_min_altitude(_polygon_edges(c)) for c in cand]
-        total = float(sum(alpha for alpha, _ in found))
+        cells = [edges_min_altitude(_polygon_edges(c)) for c in cand]
         out.append(
             Decomposition(
                 cells=cand,
-                thetas=tuple(theta for _, theta in found),
-                msa=total,
-                initial_msa=initial_msa,
-                initial_cells=initial_cells,
+                thetas=tuple(theta for _, theta in cells),
+                msa=float(sum(alpha for alpha, _ in cells)),
+                initial_msa=found.best.initial_msa,
+                initial_cells=found.best.initial_cells,
             )
         )
     return tuple(out)

@@ -19,6 +19,7 @@ import math
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import shapely
@@ -26,7 +27,12 @@ from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
 from planner.altitude import altitude, ring_edges
-from planner.decompose import Decomposition, decompositions
+from planner.decompose import (
+    Decomposition,
+    merged,
+    minimum_altitude_partitions,
+    partition_along,
+)
 from planner.progress import report
 from planner.sweep import (
     DIRECTION_TOL,
@@ -40,7 +46,15 @@ from planner.sweep import (
     single_direction_sweep,
     sweep,
 )
-from planner.workers import result, stop_speculation, stopping, submit, taken, workers
+from planner.workers import (
+    Share,
+    result,
+    stop_speculation,
+    stopping,
+    submit,
+    taken,
+    workers,
+)
 
 # The field's edge directions, weighted by edge length, offered to every group of cells
 # (and, as trapezoidal starts, to the decomposition).
@@ -118,15 +132,22 @@ def _min_turn_layout(
 ) -> Layout:
     """`min_turn_layout`, with a worker process (if any) beside this one.
 
-    The worker finds the decompositions while this process ranks the single directions; then
-    it searches every other partition ahead of this process, which replays that search from
-    the lane counts the worker made (the same moves, the same budget spent); then both sweep
-    the best single directions. Whoever makes a step, the layout is the same.
+    The worker finds the minimum-altitude partitions while this process ranks the single
+    directions, then both find the partitions along the main directions; the worker searches
+    every other partition ahead of this process, which replays that search from the lane
+    counts the worker made (the same moves, the same budget spent); then both sweep the best
+    single directions. Whoever makes a step, the layout is the same.
     """
+    # `decompositions`, its steps side by side: the worker finds the minimum-altitude
+    # partitions, then helps with the partitions along the main directions
     mains = main_directions(field, MAIN_DIRECTIONS)
-    decs_job = submit(pool, decompositions, field, directions=mains)
+    core_job = submit(pool, minimum_altitude_partitions, field, bool(mains))
+    along = partial(partition_along, field)
+    alongs = Share(pool, along, mains)
     base_dirs = baseline_directions(field, spacing, keep_out=keep_out, rules=rules)
-    decs = result(decs_job, decompositions, field, directions=mains)
+    along_cells = alongs.finish(along)
+    core = result(core_job, minimum_altitude_partitions, field, bool(mains))
+    decs = merged(field, core, along_cells)
     offered = _distinct([base_dirs[0], *mains])
     counter = LaneCounter(field, spacing, keep_out, rules=rules)
     vertices = len(field.exterior.coords) + sum(len(r.coords) for r in field.interiors)
@@ -158,12 +179,10 @@ def _min_turn_layout(
             if key not in found or cost < found[key][0]:
                 found[key] = (cost, cells, directions)
     stop_speculation()
-    # The single directions' full sweeps: the worker starts them in order, this process
-    # takes them from the end once the finalists give it a lane count to beat.
-    sweep_jobs = [
-        (th, submit(pool, direction_sweep, field, th, spacing, keep_out=keep_out, rules=rules))
-        for th in base_dirs
-    ]
+    # The single directions' full sweeps: the worker takes them from the front, this process
+    # from the end once the finalists give it a lane count to beat.
+    one_direction = partial(direction_sweep, field, spacing=spacing, keep_out=keep_out, rules=rules)
+    sweeps = Share(pool, one_direction, base_dirs)
     best: Layout | None = None
     singles: list[float] = []
     for _, cells, directions in sorted(found.values(), key=lambda f: f[0])[:FINALISTS]:
@@ -174,23 +193,12 @@ def _min_turn_layout(
         if best is None or flown(lanes) < flown(best.lanes):
             best = Layout(cells, lanes, decs[0].msa)
     at_most = None if best is None else len(best.lanes)
-    swept: dict[float, tuple[Lane, ...] | None] = {}
-    for th, job in reversed(sweep_jobs):
-        if job is None or job.cancel():
-            swept[th] = direction_sweep(
-                field, th, spacing, keep_out=keep_out, rules=rules, at_most=at_most
-            )
-    for th, job in sweep_jobs:
-        if th not in swept:
-            swept[th] = result(
-                job, direction_sweep, field, th, spacing, keep_out=keep_out, rules=rules
-            )
+    here = partial(one_direction, at_most=at_most)
+    swept = dict(zip(base_dirs, sweeps.finish(here), strict=True))
     dirs = _distinct([*base_dirs, *singles])
     for th in dirs:
         if th not in swept:
-            swept[th] = direction_sweep(
-                field, th, spacing, keep_out=keep_out, rules=rules, at_most=at_most
-            )
+            swept[th] = here(th)
     # The best single direction: the same whichever swept which (a direction whose main
     # lanes are more than `at_most` cannot win, swept or not).
     got = best_sweep([(th, swept[th]) for th in dirs], at_most)

@@ -14,7 +14,7 @@ import os
 import pickle
 import sys
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from typing import Any, TypeVar
@@ -27,6 +27,8 @@ _in_worker = False
 # Set when the steps polling `stopping` in the current pool's workers are no longer wanted;
 # made before the pool forks, so that its workers share it.
 _stop: Any = None
+# The next item of a `share` to take from the front and the end of its list, shared likewise.
+_ends: Any = None
 
 
 def _start_worker() -> None:
@@ -62,10 +64,11 @@ def workers(limit: int) -> Iterator[Executor | None]:
     ):
         yield None
         return
-    global _stop
+    global _stop, _ends
     context = multiprocessing.get_context("fork")
     try:
         _stop = context.Event()
+        _ends = context.Array("i", 2)
         pool = ProcessPoolExecutor(n, context, initializer=_start_worker)
     except (OSError, ValueError):
         yield None
@@ -121,3 +124,53 @@ def taken(future: Future | None) -> Any:
         return future.result()
     except (BrokenExecutor, pickle.PicklingError):
         return None
+
+
+class Share:
+    """One result per item: a worker takes the items one at a time from the front
+    (there(item)), from when the share is made, while this process takes them from the end
+    (here(item)) in `finish`, until they meet. One share at a time per pool.
+
+    `there` and `here` must give results the caller treats alike (`here` may skip work it
+    knows is not needed). Without a pool, or for what a dying worker took, all `here`.
+    """
+
+    def __init__(self, pool: Executor | None, there: Callable[[Any], T], items: Sequence[Any]):
+        self.items = list(items)
+        self.job = None
+        if pool is not None and _ends is not None and len(self.items) > 1:
+            with _ends.get_lock():
+                _ends[0], _ends[1] = 0, len(self.items)
+            self.job = submit(pool, _take_front, there, self.items)
+
+    def finish(self, here: Callable[[Any], T]) -> list[T]:
+        """The results, in the items' order."""
+        out: dict[int, T] = {}
+        while self.job is not None and (k := _take(front=False)) is not None:
+            out[k] = here(self.items[k])
+        theirs = taken(self.job) or {}
+        return [
+            out[k] if k in out else theirs[k] if k in theirs else here(x)
+            for k, x in enumerate(self.items)
+        ]
+
+
+def _take(front: bool) -> int | None:
+    """The next index of the shared list, from its front or its end (None: all taken)."""
+    with _ends.get_lock():
+        lo, hi = _ends[0], _ends[1]
+        if lo >= hi:
+            return None
+        if front:
+            _ends[0] = lo + 1
+            return lo
+        _ends[1] = hi - 1
+        return hi - 1
+
+
+def _take_front(fn: Callable[[Any], T], items: list[Any]) -> dict[int, T]:
+    """In a worker: fn of the items it takes from the front of the shared list."""
+    done = {}
+    while (k := _take(front=True)) is not None:
+        done[k] = fn(items[k])
+    return done

@@ -179,6 +179,7 @@ def test_the_layout_with_a_worker_is_the_layout_in_turn(name, monkeypatch):
     import sys
 
     import planner.layout as layout
+    import planner.workers as workers
     from planner.workers import cores
 
     field, d, keep_out = bench(name)
@@ -191,6 +192,7 @@ def test_the_layout_with_a_worker_is_the_layout_in_turn(name, monkeypatch):
         return jobs[-1][1]
 
     monkeypatch.setattr(layout, "submit", spy)
+    monkeypatch.setattr(workers, "submit", spy)  # shares of steps
     side = min_turn_layout(field, d, keep_out, rules)
     made = len(jobs)
     monkeypatch.setattr(layout, "workers", lambda n: contextlib.nullcontext(None))
@@ -203,7 +205,9 @@ def test_the_layout_with_a_worker_is_the_layout_in_turn(name, monkeypatch):
         assert all(job is not None and job.done() for job in side_jobs)
         assert not any(job.exception() for job in side_jobs if not job.cancelled())
         names = [name for name, _ in jobs[:made]]
-        assert names[0] == "decompositions" and "direction_sweep" in names
+        # the minimum-altitude partitions, the partitions along the main directions and the
+        # single directions' sweeps
+        assert names[0] == "minimum_altitude_partitions" and names.count("_take_front") == 2
         # a partition searched in the worker, its counts taken here
         searched = [job for name, job in jobs[:made] if name == "_partition_counts"]
         assert any(not job.cancelled() and job.result() for job in searched)

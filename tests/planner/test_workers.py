@@ -9,7 +9,16 @@ from concurrent.futures import Future
 
 import pytest
 
-from planner.workers import cores, result, stop_speculation, stopping, submit, taken, workers
+from planner.workers import (
+    Share,
+    cores,
+    result,
+    stop_speculation,
+    stopping,
+    submit,
+    taken,
+    workers,
+)
 
 FORKS = cores() > 1 and sys.platform.startswith("linux")
 
@@ -78,3 +87,29 @@ def test_a_step_no_longer_wanted_is_told_to_stop() -> None:
         assert job.result(timeout=10) is True
         assert taken(queued) in (None, 32)  # cancelled before it started, or its result
     assert not stopping()
+
+
+def _there(x: int) -> tuple[str, int]:
+    time.sleep(0.02)
+    return ("there", x * x)
+
+
+def _here(x: int) -> tuple[str, int]:
+    time.sleep(0.02)
+    return ("here", x * x)
+
+
+def test_a_share_splits_the_items_from_both_ends_and_keeps_their_order() -> None:
+    items = list(range(12))
+    with workers(1) as pool:
+        got = Share(pool, _there, items).finish(_here)
+    assert [v for _, v in got] == [x * x for x in items]
+    who = [w for w, _ in got]
+    if FORKS:
+        # the worker from the front, this process from the end, meeting once
+        k = who.index("here")
+        assert who == ["there"] * k + ["here"] * (len(items) - k)
+        assert 0 < k < len(items)
+    else:
+        assert who == ["here"] * len(items)
+    assert Share(None, _there, items).finish(_here) == [_here(x) for x in items]
