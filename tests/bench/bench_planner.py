@@ -1,6 +1,7 @@
 """Planner benchmark: ours (min-turn) against the single-direction baseline on every bench field.
 
     .venv/bin/python tests/bench/bench_planner.py [FIELDS_DIR] [--json OUT.json] [--convex-only]
+                                                  [--speed]
 
 Prints per field: transects (lanes as flown), path length, coverage, MSA, runtime, for both
 strategies, the ratio ours / baseline, and for AC300 / VM25 fields our MSA against Agarwal &
@@ -10,7 +11,7 @@ lanes inside the field; ours fly across gaps outside it where that saves a trans
 
 Then issue #3's speed bar: every field of the thesis's size (at most 30 vertices counting its
 holes', at most 200 transects flown) plans with min-turn in at most 1 s, judged on the median
-of 3 runs; the slowest fields are listed first.
+of 3 runs; the slowest fields are listed first. --speed runs that part alone.
 
 Then issue #3's bar "path length on convex fields within 1.25x of (area / d + the Dubins lower
 bound of the turns)", on the convex fields: the bench fields whose field polygon is convex (its
@@ -156,7 +157,7 @@ def run_field(path: Path) -> dict:
     return row
 
 
-def print_speed_bar(rows: list[dict], paths: list[Path]) -> None:
+def print_speed_bar(paths: list[Path]) -> None:
     """Issue #3's speed bar: the min-turn plan of each thesis-size field, median of runs."""
     print()
     print(
@@ -164,21 +165,23 @@ def print_speed_bar(rows: list[dict], paths: list[Path]) -> None:
         f"in <= {SPEED_BAR:g} s (min-turn, median of {SPEED_RUNS} runs)"
     )
     times = []
-    for r, path in zip(rows, paths, strict=True):
-        if r["vertices"] > SPEED_VERTICES or r["min-turn"]["transects"] > SPEED_LANES:
-            continue
+    for path in paths:
         job = load([path])
+        vertices = sum(len(r.coords) - 1 for f in job.fields for r in (f.exterior, *f.interiors))
+        if vertices > SPEED_VERTICES:
+            continue
         props = job.field_properties[0]
         opts = PlanOptions(props["lane_spacing_m"], props["turn_radius_m"])
         minx, miny = job.fields[0].bounds[:2]
-        runs = [r["min-turn"]["runtime_s"]]
-        for _ in range(SPEED_RUNS - 1):
+        runs = []
+        for _ in range(SPEED_RUNS):
             t0 = time.perf_counter()
-            plan_coverage(
+            _, route = plan_coverage(
                 list(job.fields), (minx - 100.0, miny - 100.0, 0.0), opts, nofly=job.nofly
             )
             runs.append(time.perf_counter() - t0)
-        times.append((statistics.median(runs), max(runs), r["field"], r["vertices"]))
+        if len(route.transects) <= SPEED_LANES:
+            times.append((statistics.median(runs), max(runs), path.stem, vertices))
     for med, worst, name, vertices in sorted(times, reverse=True):
         print(f"  {name:34} {vertices:4d} vertices  median {med:5.2f} s  max {worst:5.2f} s")
     worst = max(t[0] for t in times) if times else 0.0
@@ -299,8 +302,12 @@ def main() -> int:
     ap.add_argument(
         "--convex-only", action="store_true", help="only the convex fields (issue #3's bar)"
     )
+    ap.add_argument("--speed", action="store_true", help="only the speed bar (issue #3)")
     args = ap.parse_args()
     folder = Path(args.fields)
+    if args.speed:
+        print_speed_bar(sorted(folder.glob("*.geojson")))
+        return 0
     anchors = {}
     anchor_file = folder.parent / "anchors.csv"
     if anchor_file.exists():
@@ -347,7 +354,7 @@ def main() -> int:
     if msa:
         print(f"MSA ours / Agarwal-Akella final, mean over {len(msa)}: {statistics.mean(msa):.3f}")
     print(f"max runtime ours: {max(r['min-turn']['runtime_s'] for r in rows):.2f} s")
-    print_speed_bar(rows, paths)
+    print_speed_bar(paths)
 
     # issue #3: the convex bench fields, the example (unless a copy of one) and synthetic ones
     extra: list[dict] = []
