@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import shapely
@@ -289,15 +290,15 @@ class _Planner:
     def detours(self, pairs: Sequence[tuple[Pose, Pose]]) -> list[tuple[Segment, ...] | None]:
         """Steps 2 and 3 of `plan` for pairs whose plain path is blocked (None: no transition).
 
-        The legs of every pair's canonical detour, and the pairs themselves as legs (the first
-        clear other word), are checked in batches: the same answers as pair by pair.
+        The legs of every pair's canonical detour, and then the pairs' other words, are checked
+        in batches: the same answers as pair by pair.
         """
         pairs = [(tuple(float(v) for v in q0), tuple(float(v) for v in q1)) for q0, q1 in pairs]
         for q0, q1 in pairs:
             self.check_endpoint(q0, "start pose")
             self.check_endpoint(q1, "end pose")
         routes = [self._canonical_points(q0, q1) for q0, q1 in pairs]
-        legs = set(pairs)
+        legs = set()
         for (q0, q1), pts in zip(pairs, routes, strict=True):
             if pts is not None:
                 poses = [q0, *_vertex_poses(pts, False), q1]
@@ -307,18 +308,35 @@ class _Planner:
                     for i in range(max(0, j - _SKIP), j)
                 )
         self._check_legs(legs)
-        bests: list[tuple[Segment, ...] | None] = []
-        for (q0, q1), pts in zip(pairs, routes, strict=True):
-            best = None if pts is None else self.fly(q0, q1, pts)
-            # the pair as one leg: its plain path is blocked, so the first clear other word
-            other = self.leg(q0, q1)
+        bests = [
+            None if pts is None else self.fly(q0, q1, pts)
+            for (q0, q1), pts in zip(pairs, routes, strict=True)
+        ]
+        # The shortest clear other word shorter than the detour (the plain path is blocked):
+        # the pair's leg if a chain asked for it (the first clear word, of any length), else
+        # the first clear of its words that are shorter than the detour.
+        todo = [n for n, pair in enumerate(pairs) if pair not in self._legs]
+        words = []
+        for n in todo:
+            limit = math.inf if bests[n] is None else path_length(bests[n])
+            words.append(
+                [
+                    (length, b)
+                    for length, b in dubins_words(*pairs[n], self.radius)[1:]
+                    if length < limit
+                ]
+            )
+        others = dict(zip(todo, self._first_clear([pairs[n] for n in todo], words), strict=True))
+        for n, (q0, q1) in enumerate(pairs):
+            other = others[n] if n in others else self._legs[(q0, q1)]
+            best = bests[n]
             if other is not None and (best is None or other[1] < path_length(best)):
                 best = other[0]
             for level in range(len(_CLEARANCE_STEPS)):
                 if best is not None:
                     break  # larger clearances only make longer detours
                 best = self.detour(q0, q1, level)
-            bests.append(best)
+            bests[n] = best
         return bests
 
     def _canonical_points(self, q0: Pose, q1: Pose) -> np.ndarray | None:
@@ -422,43 +440,41 @@ class _Planner:
         return self._legs[key]
 
     def _check_legs(self, keys: Iterable[tuple[Pose, Pose]]) -> None:
-        """Cache `leg` of every pose pair p -> q, checking the paths in batches.
-
-        The ellipse bound of `detour_lengths` clears most legs without sampling them; the
-        shortest word of the others is checked, and where it enters a zone the other words.
-        """
+        """Cache `leg` of every pose pair p -> q, checking the paths in batches."""
         todo = sorted(k for k in keys if k not in self._legs)
-        if not todo:
-            return
-        self._distances([x for key in todo for x in key])
-        words = [dubins_words(p, q, self.radius) for p, q in todo]
-        bounds = [self._leg_bound(p, q) for p, q in todo]
-        shortest = [w[0][1]() for w in words]
-        unproven = [
-            n for n, (w, b) in enumerate(zip(words, bounds, strict=True)) if not w[0][0] < b
-        ]
-        ok = self.clear_many([shortest[n] for n in unproven], [todo[n][0][:2] for n in unproven])
-        blocked = [n for n, good in zip(unproven, ok.tolist(), strict=True) if not good]
-        for n, key in enumerate(todo):
-            self._legs[key] = (shortest[n], path_length(shortest[n]))
-        # Rarely the shortest word enters a zone: the first clear one of the others.
-        others, owner = [], []
-        for n in blocked:
-            for length, build in words[n][1:]:
-                others.append((build(), length < bounds[n]))
-                owner.append(n)
-        todo_k = [k for k, (_, proven) in enumerate(others) if not proven]
-        ok = self.clear_many(
-            [others[k][0] for k in todo_k], [todo[owner[k]][0][:2] for k in todo_k]
-        )
-        good = [proven for _, proven in others]
-        for k, g in zip(todo_k, ok.tolist(), strict=True):
-            good[k] = g
-        for n in blocked:
-            self._legs[todo[n]] = None
-        for (path, _), n, g in zip(reversed(others), reversed(owner), reversed(good), strict=True):
-            if g:  # walked backwards, the first clear word of each leg is written last
-                self._legs[todo[n]] = (path, path_length(path))
+        if todo:
+            self._distances([x for key in todo for x in key])
+            words = [dubins_words(p, q, self.radius) for p, q in todo]
+            self._legs.update(zip(todo, self._first_clear(todo, words), strict=True))
+
+    def _first_clear(
+        self, legs: Sequence[tuple[Pose, Pose]], words: Sequence[Sequence[tuple[float, Any]]]
+    ) -> list[tuple[tuple[Segment, ...], float] | None]:
+        """Per leg p -> q, the first of its `words` ((length, build), in order) whose path is
+        clear, and its length; None if none is.
+
+        Word by word in batches: every leg's first word, then the next word of the legs still
+        without one, and so on. The ellipse bound of `detour_lengths` clears most paths
+        without sampling them.
+        """
+        out: list[tuple[tuple[Segment, ...], float] | None] = [None] * len(legs)
+        bounds = [self._leg_bound(p, q) for p, q in legs]
+        left = list(range(len(legs)))
+        w = 0
+        while left:
+            left = [n for n in left if w < len(words[n])]
+            paths = [words[n][w][1]() for n in left]
+            unproven = [k for k, n in enumerate(left) if not words[n][w][0] < bounds[n]]
+            ok = self.clear_many(
+                [paths[k] for k in unproven], [legs[left[k]][0][:2] for k in unproven]
+            )
+            blocked = {k for k, good in zip(unproven, ok.tolist(), strict=True) if not good}
+            for k, n in enumerate(left):
+                if k not in blocked:
+                    out[n] = (paths[k], path_length(paths[k]))
+            left = [n for k, n in enumerate(left) if k in blocked]
+            w += 1
+        return out
 
     def _leg_bound(self, p: Pose, q: Pose) -> float:
         """Dubins paths p -> q shorter than this keep the margin (the ellipse bound)."""
