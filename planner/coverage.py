@@ -7,7 +7,7 @@ footprint rule of DESIGN.md ("What done means"). Lanes are given as `Lane`-like 
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -49,6 +49,27 @@ def lane_footprint(lanes: Lanes, spacing: float) -> BaseGeometry:
     # A fixed-precision union: the floating one (GEOS 3.14) silently dropped a whole strip
     # from ~100 nearly parallel, slightly overlapping ones; snapping to 1e-6 m is exact enough.
     return shapely.union_all(strips, grid_size=LENGTH_EPS)
+
+
+def lane_footprints(lane_sets: Sequence[Lanes], spacing: float) -> np.ndarray:
+    """`lane_footprint` of each set of lanes (an array of geometries), made together."""
+    segments = [lane_segments(lanes) for lanes in lane_sets]
+    width = max((len(seg) for seg in segments), default=0)
+    if width == 0:
+        return np.array([Polygon() for _ in segments], dtype=object)
+    strips = shapely.buffer(
+        shapely.linestrings(np.concatenate(segments)), spacing / 2.0, cap_style="flat"
+    )
+    # One row per set, padded with None (not part of a row's union).
+    rows = np.full((len(segments), width), None, dtype=object)
+    k = 0
+    for i, seg in enumerate(segments):
+        rows[i, : len(seg)] = strips[k : k + len(seg)]
+        k += len(seg)
+    out = shapely.union_all(rows, grid_size=LENGTH_EPS, axis=1)
+    empty = np.array([len(seg) == 0 for seg in segments])
+    out[empty] = Polygon()
+    return out
 
 
 def coverage_fraction(field: Polygon, lanes: Lanes, spacing: float) -> float:

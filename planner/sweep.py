@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,7 +32,7 @@ import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
-from planner.coverage import lane_footprint
+from planner.coverage import lane_footprint, lane_footprints
 from planner.errors import PlanningError
 from planner.tolerance import AREA_EPS, LENGTH_EPS
 
@@ -586,9 +586,22 @@ def _lines_to_lanes(
     gap: float = MERGE_GAP,
 ) -> list[Lane]:
     """Merge each line's intervals, split them at holes, drop tiny pieces: the lanes."""
+    return _lanes_of_lines(lines, holes, thetas, frame, spacing, nudge, gap)[0]
+
+
+def _lanes_of_lines(
+    lines: list[_Line],
+    holes: _Holes,
+    thetas: Sequence[float],
+    frame: float,
+    spacing: float,
+    nudge: bool = True,
+    gap: float = MERGE_GAP,
+) -> tuple[list[Lane], list[int]]:
+    """`_lines_to_lanes`, and the index of each lane's line."""
     pc = _pieces(lines, holes, frame, spacing, nudge, gap)
     if len(pc.src) == 0:
-        return []
+        return [], []
     cells = pc.items[:, 3].astype(int)
     ends = np.concatenate((pc.first[1:], [len(pc.items)])).tolist()
     starts = pc.first.tolist()
@@ -608,7 +621,7 @@ def _lines_to_lanes(
                 share[k] = share.get(k, 0.0) + max(0.0, min(b, t1) - max(a, t0))
             cell = max(sorted(share), key=lambda k: share[k])
         lanes.append(Lane(_from_frame(c, t0, frame), _from_frame(c, t1, frame), cell, thetas[cell]))
-    return lanes
+    return lanes, pc.items[pc.first[pc.src], 0].astype(int).tolist()
 
 
 def _group_directions(thetas: Sequence[float]) -> list[tuple[float, list[int]]]:
@@ -757,39 +770,87 @@ def _main_lines(
 
 
 def _patch_lanes(
-    piece: Polygon, cell: int, thetas: Sequence[float], spacing: float, holes: _Holes
-) -> list[Lane]:
-    """Lanes in the cell's direction that image an uncovered piece as well as the holes allow."""
-    frame = thetas[cell] % math.pi
-    piece_f = _to_frame(piece, frame)
-    s_min, _, s_max, _ = piece_f.bounds
+    pieces: Sequence[Polygon],
+    owners: Sequence[int],
+    thetas: Sequence[float],
+    spacing: float,
+    holes: _Holes,
+) -> list[list[Lane]]:
+    """Per uncovered piece, lanes in its owner cell's direction that image it as well as the
+    holes allow (pieces of one direction made together; each as if made alone)."""
     d = spacing
-    if s_max - s_min > d:
-        tiling = _own_tiling(s_min, s_max, d, ("patch",))
-        lines_by_key: dict[tuple, _Line] = {}
-        _gather(lines_by_key, frame, cell, tiling, _band_extents(piece_f, tiling.lo, tiling.hi))
-        return _lines_to_lanes(list(lines_by_key.values()), holes, thetas, frame, d)
-    # One lane images the piece from anywhere in [s_max - d/2, s_min + d/2]; holes cut some
-    # positions shorter than others (a slanted hole edge), so try a few, centre first.
-    lo, hi = s_max - d / 2.0, s_min + d / 2.0
-    mid = (lo + hi) / 2.0
-    cands = sorted(np.linspace(lo, hi, _PATCH_CANDIDATES).tolist(), key=lambda s: abs(s - mid))
-    _, t_min, _, t_max = piece_f.bounds
-    edges = holes.edges(frame)
-    k = len(cands)
-    src, p0, p1 = edges.clip(np.array(cands), np.full(k, t_min), np.full(k, t_max))
-    keep = p1 - p0 >= MIN_PIECE
-    if not keep.any():
-        return []
-    # In the frame a lane's footprint is a box: score each position by what it images.
-    c = np.array(cands)[src[keep]]
-    strips = shapely.box(c - d / 2.0, p0[keep], c + d / 2.0, p1[keep])
-    imaged = shapely.area(shapely.intersection(strips, piece_f))
-    score = np.round(np.bincount(src[keep], weights=imaged, minlength=k) / AREA_EPS)
-    best = cands[int(np.argmax(score))]
-    line = _Line(frame, best, [(t_min, t_max, cell, best, best)])
-    # The positions were chosen against the holes already: no nudging.
-    return _lines_to_lanes([line], holes, thetas, frame, d, nudge=False)
+    out: list[list[Lane]] = [[] for _ in pieces]
+    frames: dict[float, list[int]] = {}
+    for n, cell in enumerate(owners):
+        frames.setdefault(thetas[cell] % math.pi, []).append(n)
+    for frame, group in frames.items():
+        pieces_f = _to_frame(np.array([pieces[n] for n in group], dtype=object), frame)
+        bounds = shapely.bounds(pieces_f).tolist()
+        wide: dict[tuple, _Line] = {}
+        narrow: list[tuple[int, list[float], float, float]] = []
+        for n, piece_f, (s_min, t_min, s_max, t_max) in zip(group, pieces_f, bounds, strict=True):
+            if s_max - s_min > d:
+                tiling = _own_tiling(s_min, s_max, d, ("patch", n))
+                extents = _band_extents(piece_f, tiling.lo, tiling.hi)
+                _gather(wide, frame, owners[n], tiling, extents)
+                continue
+            # One lane images the piece from anywhere in [s_max - d/2, s_min + d/2]; holes
+            # cut some positions shorter than others (a slanted hole edge), so try a few,
+            # centre first.
+            lo, hi = s_max - d / 2.0, s_min + d / 2.0
+            mid = (lo + hi) / 2.0
+            cands = sorted(
+                np.linspace(lo, hi, _PATCH_CANDIDATES).tolist(), key=lambda s: abs(s - mid)
+            )
+            narrow.append((n, cands, t_min, t_max))
+        keys = list(wide)
+        _lanes_to(out, wide.values(), [key[1] for key in keys], holes, thetas, frame, d, True)
+        if not narrow:
+            continue
+        # Every narrow piece's candidate positions at once: index k * m + j is position j
+        # of the piece narrow[k].
+        m = _PATCH_CANDIDATES
+        c_all = np.array([c for _, cands, _, _ in narrow for c in cands])
+        t0_all = np.repeat([t for _, _, t, _ in narrow], m)
+        t1_all = np.repeat([t for _, _, _, t in narrow], m)
+        src, p0, p1 = holes.edges(frame).clip(c_all, t0_all, t1_all)
+        keep = p1 - p0 >= MIN_PIECE
+        # In the frame a lane's footprint is a box: score each position by what it images.
+        c = c_all[src[keep]]
+        strips = shapely.box(c - d / 2.0, p0[keep], c + d / 2.0, p1[keep])
+        of = pieces_f[[group.index(narrow[k][0]) for k in (src[keep] // m).tolist()]]
+        imaged = shapely.area(shapely.intersection(strips, of))
+        hit = np.bincount(src[keep] // m, minlength=len(narrow)) > 0
+        lines, owner = [], []
+        for k, (n, cands, t_min, t_max) in enumerate(narrow):
+            if not hit[k]:
+                continue
+            mine = keep & (src // m == k)
+            score = np.round(
+                np.bincount(src[mine] - k * m, weights=imaged[mine[keep]], minlength=m) / AREA_EPS
+            )
+            best = cands[int(np.argmax(score))]
+            lines.append(_Line(frame, best, [(t_min, t_max, owners[n], best, best)]))
+            owner.append(n)
+        # The positions were chosen against the holes already: no nudging.
+        _lanes_to(out, lines, owner, holes, thetas, frame, d, False)
+    return out
+
+
+def _lanes_to(
+    out: list[list[Lane]],
+    lines: Iterable[_Line],
+    owner: Sequence[int],
+    holes: _Holes,
+    thetas: Sequence[float],
+    frame: float,
+    spacing: float,
+    nudge: bool,
+) -> None:
+    """`_lines_to_lanes` of all `lines` at once, each line's lanes added to out[owner[line]]."""
+    lanes, line = _lanes_of_lines(list(lines), holes, thetas, frame, spacing, nudge)
+    for lane, k in zip(lanes, line, strict=True):
+        out[owner[k]].append(lane)
 
 
 def _owner(cells_arr: np.ndarray, piece: BaseGeometry) -> int:
@@ -813,7 +874,7 @@ def _edge_candidates(
     half a strip of the edge: one lane parallel to the edge images the whole row.
     """
     d = spacing
-    out: list[list[Lane]] = []
+    edges = []  # (p, u, n) of every hole edge, n pointing away from the hole
     for ring in field.interiors:
         xy = np.asarray(ring.coords)
         ccw = ring.is_ccw
@@ -825,25 +886,33 @@ def _edge_candidates(
             u = e / length
             # Away from the hole: right of a counter-clockwise ring's edges, else left.
             n = np.array([u[1], -u[0]]) if ccw else np.array([-u[1], u[0]])
-            band = Polygon([p, q, q + n * d, p + n * d])
-            near = shapely.intersection(uncovered, band)
-            if near.area < min_area:
-                continue
-            proj = (shapely.get_coordinates(near) - p) @ u
-            heading = math.atan2(u[1], u[0])
-            theta = (heading - math.pi / 2.0) % math.pi
-            frame_u = np.array([math.cos(theta), math.sin(theta)])
-            frame_v = np.array([-math.sin(theta), math.cos(theta)])
-            a = p + u * proj.min() + n * (d / 2.0)
-            b = p + u * proj.max() + n * (d / 2.0)
-            t0, t1 = sorted((float(a @ frame_v), float(b @ frame_v)))
-            cell = _owner(cells_arr, near)
-            c = float(a @ frame_u)
-            line = _Line(theta, c, [(t0, t1, cell, c, c)])
-            got = _lines_to_lanes([line], holes, [theta] * len(cells_arr), theta, d, nudge=False)
-            if got:
-                out.append(got)
-    return out
+            edges.append((p, q, u, n))
+    if not edges:
+        return []
+    bands = shapely.polygons([[p, q, q + n * d, p + n * d] for p, q, _, n in edges])
+    near_all = shapely.intersection(uncovered, bands)
+    out: list[list[Lane]] = [[] for _ in edges]
+    frames: dict[float, tuple[list[_Line], list[int]]] = {}
+    for k, ((p, _, u, n), near) in enumerate(zip(edges, near_all, strict=True)):
+        if near.area < min_area:
+            continue
+        proj = (shapely.get_coordinates(near) - p) @ u
+        heading = math.atan2(u[1], u[0])
+        theta = (heading - math.pi / 2.0) % math.pi
+        frame_u = np.array([math.cos(theta), math.sin(theta)])
+        frame_v = np.array([-math.sin(theta), math.cos(theta)])
+        a = p + u * proj.min() + n * (d / 2.0)
+        b = p + u * proj.max() + n * (d / 2.0)
+        t0, t1 = sorted((float(a @ frame_v), float(b @ frame_v)))
+        cell = _owner(cells_arr, near)
+        c = float(a @ frame_u)
+        lines, owner = frames.setdefault(theta, ([], []))
+        lines.append(_Line(theta, c, [(t0, t1, cell, c, c)]))
+        owner.append(k)
+    # Edges of one direction together (each as if alone).
+    for theta, (lines, owner) in frames.items():
+        _lanes_to(out, lines, owner, holes, [theta] * len(cells_arr), theta, d, False)
+    return [got for got in out if got]
 
 
 def polygonal(geom: BaseGeometry) -> BaseGeometry:
@@ -886,16 +955,12 @@ def _patch(
         )
         parts = shapely.get_parts(shapely.intersection(opened, uncovered))
         parts = [g for g in parts if g.area >= min_area]
-        cands: list[list[Lane]] = []
-        for piece in parts:
-            cell = _owner(cells_arr, piece)
-            got = _patch_lanes(piece, cell, thetas, spacing, holes)
-            if got:
-                cands.append(got)
+        owners = [_owner(cells_arr, piece) for piece in parts]
+        cands = [got for got in _patch_lanes(parts, owners, thetas, spacing, holes) if got]
         cands += _edge_candidates(field, uncovered, cells_arr, spacing, holes, min_area)
         if not cands:
             break
-        prints = np.array([lane_footprint(c, spacing) for c in cands], dtype=object)
+        prints = lane_footprints(cands, spacing)
         sizes = np.array([len(c) for c in cands], dtype=float)
         # Work on the uncovered pieces each footprint touches, not on the whole remainder.
         left = np.array(shapely.get_parts(uncovered), dtype=object)
