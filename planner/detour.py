@@ -339,6 +339,21 @@ class _Planner:
             bests[n] = best
         return bests
 
+    def unproven_lengths(
+        self, pairs: Sequence[tuple[Pose, Pose]], plain: Sequence[float]
+    ) -> list[float]:
+        """Per pair (with its plain Dubins length): that length if its plain path is clear,
+        else its detour's (inf: none)."""
+        out = list(plain)
+        for s in range(0, len(pairs), 4096):
+            part = pairs[s : s + 4096]
+            paths = [dubins_path(q0, q1, self.radius) for q0, q1 in part]
+            clear = self.clear_many(paths, [q0[:2] for q0, _ in part]).tolist()
+            blocked = [s + k for k, ok in enumerate(clear) if not ok]
+            for n, path in zip(blocked, self.detours([pairs[n] for n in blocked]), strict=True):
+                out[n] = math.inf if path is None else path_length(path)
+        return out
+
     def _canonical_points(self, q0: Pose, q1: Pose) -> np.ndarray | None:
         """The points of the shortest route of the first clearance level (None: no route)."""
         graph = self.nofly._graph(0)
@@ -606,37 +621,26 @@ def detour_lengths(
     out[:, d1 <= m] = np.inf
     ii, jj = _screen(planner, q0s, q1s, d0, d1, out)
 
-    # 3. Exact check of what is left; plan what enters a zone.
-    blocked_i, blocked_j = [np.empty(0, np.intp)], [np.empty(0, np.intp)]
-    for s in range(0, len(ii), 4096):
-        rows, cols = ii[s : s + 4096], jj[s : s + 4096]
-        paths = [
-            dubins_path(q0s[i], q1s[j], planner.radius) for i, j in zip(rows, cols, strict=True)
-        ]
-        clear = planner.clear_many(paths, [q0s[i, :2] for i in rows])
-        blocked_i.append(rows[~clear])
-        blocked_j.append(cols[~clear])
-    bi, bj = np.concatenate(blocked_i), np.concatenate(blocked_j)
-    pairs = [(q0s[i], q1s[j]) for i, j in zip(bi, bj, strict=True)]
-    # Many detours: the second half in a worker process (the same lengths; rows stay together
-    # in either half, and share their routes' first legs there).
+    # 3. Exact check of what is left; plan what enters a zone. Many pairs: the second half
+    # in a worker process (the same lengths; rows stay together in either half, and share
+    # their routes' first legs there).
+    pairs = [(q0s[i], q1s[j]) for i, j in zip(ii, jj, strict=True)]
+    plain = out[ii, jj].tolist()
     with workers(1 if len(pairs) >= _SIDE_BY_SIDE else 0) as pool:
         half = len(pairs) // 2 if pool is not None else len(pairs)
-        job = submit(pool, _detour_lengths, nofly, radius, pairs[half:])
-        got = _lengths(planner.detours(pairs[:half]))
+        job = submit(pool, _unproven_lengths, nofly, radius, pairs[half:], plain[half:])
+        got = planner.unproven_lengths(pairs[:half], plain[:half])
         if half < len(pairs):
-            got += result(job, _detour_lengths, nofly, radius, pairs[half:])
-    out[bi, bj] = got
+            got += result(job, _unproven_lengths, nofly, radius, pairs[half:], plain[half:])
+    out[ii, jj] = got
     return out
 
 
-def _lengths(paths: Sequence[tuple[Segment, ...] | None]) -> list[float]:
-    return [math.inf if p is None else path_length(p) for p in paths]
-
-
-def _detour_lengths(nofly: NoFlyMap, radius: float, pairs: list[tuple[Pose, Pose]]) -> list[float]:
-    """Lengths of `_Planner.detours` of `pairs` (inf: none), on a planner of its own."""
-    return _lengths(_Planner(nofly, radius).detours(pairs))
+def _unproven_lengths(
+    nofly: NoFlyMap, radius: float, pairs: list[tuple[Pose, Pose]], plain: list[float]
+) -> list[float]:
+    """`_Planner.unproven_lengths` on a planner of its own."""
+    return _Planner(nofly, radius).unproven_lengths(pairs, plain)
 
 
 def _screen(

@@ -9,6 +9,7 @@ the caller does the work in turn.
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import os
 import pickle
@@ -69,6 +70,7 @@ def workers(limit: int) -> Iterator[Executor | None]:
     try:
         _stop = context.Event()
         _ends = context.Array("i", 2)
+        gc.freeze()  # objects made so far: no collection writes to their pages (copy on write)
         pool = ProcessPoolExecutor(n, context, initializer=_start_worker)
     except (OSError, ValueError):
         yield None
@@ -78,6 +80,7 @@ def workers(limit: int) -> Iterator[Executor | None]:
     finally:
         stop_speculation()
         pool.shutdown(wait=True, cancel_futures=True)
+        gc.unfreeze()
 
 
 def stop_speculation() -> None:
