@@ -70,11 +70,13 @@ def workers(limit: int) -> Iterator[Executor | None]:
     try:
         _stop = context.Event()
         _ends = context.Array("i", 2)
-        gc.freeze()  # objects made so far: no collection writes to their pages (copy on write)
         pool = ProcessPoolExecutor(n, context, initializer=_start_worker)
     except (OSError, ValueError):
         yield None
         return
+    # The workers fork at the first step: objects made before it are frozen for the garbage
+    # collector, which then writes to none of their pages (copied on write) in either process.
+    gc.freeze()
     try:
         yield pool
     finally:
