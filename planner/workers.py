@@ -121,13 +121,14 @@ def result(future: Future | None, fn: Callable[..., T], *args: Any, **kwargs: An
 
 
 def taken(future: Future | None) -> Any:
-    """The result of a step started in a worker; None if it had not started (it is cancelled:
-    the caller makes it) or its worker died. Waits for a step that is running."""
+    """The result of a step started in a worker; None if it had not started (it is cancelled),
+    failed or its worker died: the caller then makes it, and meets any error itself. Waits for
+    a step that is running."""
     if future is None or future.cancel():
         return None
     try:
         return future.result()
-    except (BrokenExecutor, pickle.PicklingError):
+    except Exception:  # a speculative step may fail where the caller never goes
         return None
 
 
