@@ -184,27 +184,18 @@ def _min_turn_layout(
     one_direction = partial(direction_sweep, field, spacing=spacing, keep_out=keep_out, rules=rules)
     sweeps = Share(pool, one_direction, base_dirs)
     best: Layout | None = None
-    singles: list[float] = []
     for _, cells, directions in sorted(found.values(), key=lambda f: f[0])[:FINALISTS]:
-        if len(cells) == 1:  # the whole field in one direction: a single-direction candidate
-            singles.append(directions[0])
-            continue
         lanes = sweep(field, cells, directions, spacing, keep_out=keep_out, rules=rules)
         if best is None or flown(lanes) < flown(best.lanes):
             best = Layout(cells, lanes, decs[0].msa)
-    at_most = None if best is None else len(best.lanes)
-    here = partial(one_direction, at_most=at_most)
-    swept = dict(zip(base_dirs, sweeps.finish(here), strict=True))
-    dirs = _distinct([*base_dirs, *singles])
-    for th in dirs:
-        if th not in swept:
-            swept[th] = here(th)
+    assert best is not None
     # The best single direction: the same whichever swept which (a direction whose main
     # lanes are more than `at_most` cannot win, swept or not).
-    got = best_sweep([(th, swept[th]) for th in dirs], at_most)
-    if got is not None and (best is None or flown(got[1]) < flown(best.lanes)):
+    at_most = len(best.lanes)
+    swept = sweeps.finish(partial(one_direction, at_most=at_most))
+    got = best_sweep(list(zip(base_dirs, swept, strict=True)), at_most)
+    if got is not None and flown(got[1]) < flown(best.lanes):
         return Layout((field,), got[1], decs[0].msa)
-    assert best is not None
     return best
 
 
@@ -277,16 +268,10 @@ def _layout_key(cells: Sequence[Polygon], thetas: Sequence[float]) -> tuple:
     """Equal layouts give equal keys (cells by rounded bounds and area, and their directions)."""
     return tuple(
         sorted(
-            (tuple(np.round(c.bounds, 3).tolist()), round(c.area, 1), _direction_key(th))
+            (tuple(np.round(c.bounds, 3).tolist()), round(c.area, 1), round(th % math.pi, 6))
             for c, th in zip(cells, thetas, strict=True)
         )
     )
-
-
-def _direction_key(theta: float) -> float:
-    """A sweep direction rounded for keys: directions one modulo pi give one key (pi is 0)."""
-    key = round(theta % math.pi, 6)
-    return 0.0 if key >= round(math.pi, 6) else key
 
 
 class _Budget:
