@@ -133,7 +133,8 @@ def _min_turn_layout(
     """`min_turn_layout`, with a worker process (if any) beside this one.
 
     The worker finds the minimum-altitude partitions while this process ranks the single
-    directions, then both find the partitions along the main directions; the worker searches
+    directions, then both find the partitions along the main directions (this process then
+    sweeps single directions until the worker is done); the worker searches
     every other partition ahead of this process, which replays that search from the lane
     counts the worker made (the same moves, the same budget spent); then both sweep the best
     single directions. Whoever makes a step, the layout is the same.
@@ -146,6 +147,12 @@ def _min_turn_layout(
     alongs = Share(pool, along, mains)
     base_dirs = baseline_directions(field, spacing, keep_out=keep_out, rules=rules)
     along_cells = alongs.finish(along)
+    # While the worker still finds them, the single directions' sweeps from the last.
+    one_direction = partial(direction_sweep, field, spacing=spacing, keep_out=keep_out, rules=rules)
+    early: dict[float, tuple[Lane, ...] | None] = {}
+    while core_job is not None and not core_job.done() and len(early) < len(base_dirs):
+        theta = base_dirs[-1 - len(early)]
+        early[theta] = one_direction(theta)
     core = result(core_job, minimum_altitude_partitions, field, bool(mains))
     decs = merged(field, core, along_cells)
     offered = _distinct([base_dirs[0], *mains])
@@ -156,7 +163,17 @@ def _min_turn_layout(
     # The decomposition first, then the other partitions, smaller (cheaper) ones first.
     order = [0] + sorted(range(1, len(decs)), key=lambda i: (len(decs[i].cells), i))
     searched = [i for i in order if i == 0 or len(decs[i].cells) <= MAX_CELLS]
-    ahead: dict[int, Future | None] = {}
+    # Searches ahead, by the worker or by this process, get at most the budget left when they
+    # start (this process has no more when it gets there).
+    ahead: dict[int, Future | None] = {}  # the worker's
+    mine: dict[int, dict] = {}  # this process's
+    search_args = (base_dirs[0], offered)
+    rest_args = (field, spacing, keep_out, rules)
+
+    def after(i: int) -> int | None:
+        k = searched.index(i) + 1
+        return searched[k] if k < len(searched) else None
+
     for done, i in enumerate(order):
         report("decomposition", done, len(order))
         dec = decs[i]
@@ -164,25 +181,35 @@ def _min_turn_layout(
             break
         if i not in searched:
             continue
-        counts = taken(ahead.pop(i, None))
-        if counts is None and pool is not None:
-            # searched here: the worker meanwhile searches the next one, with at most the
-            # budget left now (this process has no more when it gets there)
-            k = searched.index(i) + 1
-            if k < len(searched):
-                j = searched[k]
-                args = (decs[j], base_dirs[0], offered, budget.left)
-                ahead[j] = submit(pool, _partition_counts, *args, field, spacing, keep_out, rules)
+        job, counts = ahead.pop(i, None), mine.pop(i, None)
+        if job is not None and not job.cancel():  # the worker has it
+            j = after(i)
+            if not job.done() and j is not None and j not in mine:
+                # still searching: meanwhile the next one here, the one after in the worker
+                k = after(j)
+                if k is not None:
+                    ahead[k] = submit(
+                        pool, _partition_counts, decs[k], *search_args, budget.left, *rest_args
+                    )
+                mine[j] = _partition_counts(decs[j], *search_args, budget.left, *rest_args)
+            counts = taken(job)
+        elif counts is None and pool is not None:
+            # searched here: the worker meanwhile searches the next one
+            j = after(i)
+            if j is not None and j not in ahead and j not in mine:
+                ahead[j] = submit(
+                    pool, _partition_counts, decs[j], *search_args, budget.left, *rest_args
+                )
         search = _Search(dec.cells, dec.thetas, counter, offered, budget, counts)
         for cost, cells, directions in _descents(search, dec, base_dirs[0]):
             key = _layout_key(cells, directions)
             if key not in found or cost < found[key][0]:
                 found[key] = (cost, cells, directions)
     stop_speculation()
-    # The single directions' full sweeps: the worker takes them from the front, this process
-    # from the end once the finalists give it a lane count to beat.
-    one_direction = partial(direction_sweep, field, spacing=spacing, keep_out=keep_out, rules=rules)
-    sweeps = Share(pool, one_direction, base_dirs)
+    # The other single directions' full sweeps: the worker takes them from the front, this
+    # process from the end once the finalists give it a lane count to beat.
+    rest = [th for th in base_dirs if th not in early]
+    sweeps = Share(pool, one_direction, rest)
     best: Layout | None = None
     for _, cells, directions in sorted(found.values(), key=lambda f: f[0])[:FINALISTS]:
         lanes = sweep(field, cells, directions, spacing, keep_out=keep_out, rules=rules)
@@ -192,8 +219,10 @@ def _min_turn_layout(
     # The best single direction: the same whichever swept which (a direction whose main
     # lanes are more than `at_most` cannot win, swept or not).
     at_most = len(best.lanes)
-    swept = sweeps.finish(partial(one_direction, at_most=at_most))
-    got = best_sweep(list(zip(base_dirs, swept, strict=True)), at_most)
+    swept = early | dict(
+        zip(rest, sweeps.finish(partial(one_direction, at_most=at_most)), strict=True)
+    )
+    got = best_sweep([(th, swept[th]) for th in base_dirs], at_most)
     if got is not None and flown(got[1]) < flown(best.lanes):
         return Layout((field,), got[1], decs[0].msa)
     return best
@@ -221,8 +250,8 @@ def _partition_counts(
     keep_out: BaseGeometry | None,
     rules: LaneRules,
 ) -> dict:
-    """In a worker: the lane counts a partition's `_descents` make with `left` lanes of
-    budget, or until `stopping` (no longer wanted)."""
+    """The lane counts a partition's `_descents` make with `left` lanes of budget (a search
+    ahead, in a worker or here), or until `stopping` (no longer wanted in a worker)."""
     counter = LaneCounter(field, spacing, keep_out, rules=rules)
     search = _Search(dec.cells, dec.thetas, counter, offered, _Budget(left, stopping))
     _descents(search, dec, baseline)

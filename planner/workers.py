@@ -28,7 +28,8 @@ _in_worker = False
 # Set when the steps polling `stopping` in the current pool's workers are no longer wanted;
 # made before the pool forks, so that its workers share it.
 _stop: Any = None
-# The next item of a `share` to take from the front and the end of its list, shared likewise.
+# The current `Share` (a number) and the next of its items to take from the front and from the
+# end of its list, shared likewise.
 _ends: Any = None
 
 
@@ -69,7 +70,7 @@ def workers(limit: int) -> Iterator[Executor | None]:
     context = multiprocessing.get_context("fork")
     try:
         _stop = context.Event()
-        _ends = context.Array("i", 2)
+        _ends = context.Array("i", 3)
         pool = ProcessPoolExecutor(n, context, initializer=_start_worker)
     except (OSError, ValueError):
         yield None
@@ -135,7 +136,7 @@ def taken(future: Future | None) -> Any:
 class Share:
     """One result per item: a worker takes the items one at a time from the front
     (there(item)), from when the share is made, while this process takes them from the end
-    (here(item)) in `finish`, until they meet. One share at a time per pool.
+    (here(item)) in `finish`, until they meet. The share made last is the one taken from.
 
     `there` and `here` must give results the caller treats alike (`here` may skip work it
     knows is not needed). Without a pool, or for what a dying worker took, all `here`.
@@ -146,37 +147,46 @@ class Share:
         self.job = None
         if pool is not None and _ends is not None and len(self.items) > 1:
             with _ends.get_lock():
-                _ends[0], _ends[1] = 0, len(self.items)
-            self.job = submit(pool, _take_front, there, self.items)
+                _ends[0] += 1
+                self.number = _ends[0]
+                _ends[1], _ends[2] = 0, len(self.items)
+            self.job = submit(pool, _take_front, there, self.items, self.number)
 
     def finish(self, here: Callable[[Any], T]) -> list[T]:
         """The results, in the items' order."""
         out: dict[int, T] = {}
-        while self.job is not None and (k := _take(front=False)) is not None:
+        while self.job is not None and (k := _take(self.number, front=False)) is not None:
             out[k] = here(self.items[k])
-        theirs = taken(self.job) or {}
+        theirs: dict[int, T] = {}
+        if self.job is not None:
+            with _ends.get_lock():
+                started = _ends[1] > 0
+            # a worker that took nothing (still busy before it) is not waited for: it will
+            # find nothing left
+            theirs = (taken(self.job) or {}) if started else {}
         return [
             out[k] if k in out else theirs[k] if k in theirs else here(x)
             for k, x in enumerate(self.items)
         ]
 
 
-def _take(front: bool) -> int | None:
-    """The next index of the shared list, from its front or its end (None: all taken)."""
+def _take(number: int, front: bool) -> int | None:
+    """The next index of share `number`'s list, from its front or its end (None: all taken,
+    or another share made since)."""
     with _ends.get_lock():
-        lo, hi = _ends[0], _ends[1]
-        if lo >= hi:
+        lo, hi = _ends[1], _ends[2]
+        if _ends[0] != number or lo >= hi:
             return None
         if front:
-            _ends[0] = lo + 1
+            _ends[1] = lo + 1
             return lo
-        _ends[1] = hi - 1
+        _ends[2] = hi - 1
         return hi - 1
 
 
-def _take_front(fn: Callable[[Any], T], items: list[Any]) -> dict[int, T]:
-    """In a worker: fn of the items it takes from the front of the shared list."""
+def _take_front(fn: Callable[[Any], T], items: list[Any], number: int) -> dict[int, T]:
+    """In a worker: fn of the items it takes from the front of share `number`'s list."""
     done = {}
-    while (k := _take(front=True)) is not None:
+    while (k := _take(number, front=True)) is not None:
         done[k] = fn(items[k])
     return done
