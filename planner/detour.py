@@ -30,7 +30,7 @@ import shapely
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from planner.dubins import dubins_pair_parts, dubins_path, dubins_words
+from planner.dubins import dubins_pair_parts, dubins_words
 from planner.errors import PlanningError
 from planner.path import Pose, Segment, Straight, path_length
 from planner.workers import result, submit, workers
@@ -226,6 +226,7 @@ class _Planner:
         self.step = 2.0 * math.acos(max(-1.0, 1.0 - _SAGITTA * m / self.radius))
         self._visible: dict = {}
         self._legs: dict = {}
+        self._words: dict = {}
 
     # --- checks -------------------------------------------------------------------------------
 
@@ -274,7 +275,7 @@ class _Planner:
         if not plain_known_blocked:
             self.check_endpoint(q0, "start pose")
             self.check_endpoint(q1, "end pose")
-            plain = dubins_words(q0, q1, self.radius)[0][1]()
+            plain = self._words_of(q0, q1)[0][1]()
             if self.clear(plain, q0):
                 return plain
         best = self.detours([(q0, q1)])[0]
@@ -320,11 +321,7 @@ class _Planner:
         for n in todo:
             limit = math.inf if bests[n] is None else path_length(bests[n])
             words.append(
-                [
-                    (length, b)
-                    for length, b in dubins_words(*pairs[n], self.radius)[1:]
-                    if length < limit
-                ]
+                [(length, b) for length, b in self._words_of(*pairs[n])[1:] if length < limit]
             )
         others = dict(zip(todo, self._first_clear([pairs[n] for n in todo], words), strict=True))
         for n, (q0, q1) in enumerate(pairs):
@@ -345,9 +342,10 @@ class _Planner:
         """Per pair (with its plain Dubins length): that length if its plain path is clear,
         else its detour's (inf: none)."""
         out = list(plain)
+        pairs = [(tuple(float(v) for v in q0), tuple(float(v) for v in q1)) for q0, q1 in pairs]
         for s in range(0, len(pairs), 4096):
             part = pairs[s : s + 4096]
-            paths = [dubins_path(q0, q1, self.radius) for q0, q1 in part]
+            paths = [self._words_of(q0, q1)[0][1]() for q0, q1 in part]
             clear = self.clear_many(paths, [q0[:2] for q0, _ in part]).tolist()
             blocked = [s + k for k, ok in enumerate(clear) if not ok]
             for n, path in zip(blocked, self.detours([pairs[n] for n in blocked]), strict=True):
@@ -459,8 +457,15 @@ class _Planner:
         todo = sorted(k for k in keys if k not in self._legs)
         if todo:
             self._distances([x for key in todo for x in key])
-            words = [dubins_words(p, q, self.radius) for p, q in todo]
+            words = [self._words_of(p, q) for p, q in todo]
             self._legs.update(zip(todo, self._first_clear(todo, words), strict=True))
+
+    def _words_of(self, p: Pose, q: Pose) -> list:
+        """`dubins_words(p, q)`, solved once per pair."""
+        key = (p, q)
+        if key not in self._words:
+            self._words[key] = dubins_words(p, q, self.radius)
+        return self._words[key]
 
     def _first_clear(
         self, legs: Sequence[tuple[Pose, Pose]], words: Sequence[Sequence[tuple[float, Any]]]
