@@ -11,7 +11,9 @@ lanes inside the field; ours fly across gaps outside it where that saves a trans
 
 Then issue #3's speed bar: every field of the thesis's size (at most 30 vertices counting its
 holes', at most 200 transects flown) plans with min-turn in at most 1 s, judged on the median
-of 3 runs; the slowest fields are listed first. --speed runs that part alone.
+of 3 runs; the slowest fields are listed first, with a probe of the machine before and after
+(one fixed job alone and as one of two at once: the planner's worker process gains only when
+the second core is free). --speed runs that part alone.
 
 Then issue #3's bar "path length on convex fields within 1.25x of (area / d + the Dubins lower
 bound of the turns)", on the convex fields: the bench fields whose field polygon is convex (its
@@ -55,6 +57,7 @@ import csv
 import hashlib
 import json
 import math
+import multiprocessing
 import statistics
 import sys
 import time
@@ -73,6 +76,7 @@ from planner.dubins import dubins_pair_lengths  # noqa: E402
 from planner.path import path_length  # noqa: E402
 from planner.plan import PlanOptions, plan_coverage  # noqa: E402
 from planner.route import Route  # noqa: E402
+from planner.sweep import PLAIN_RULES, _Holes, _main_cost  # noqa: E402
 
 DEFAULT_FIELDS = ROOT.parent / "shared" / "bench" / "fields"
 EXAMPLE_CONVEX = ROOT / "examples" / "farm-convex.geojson"
@@ -157,12 +161,37 @@ def run_field(path: Path) -> dict:
     return row
 
 
+def _probe_work(_: object = None) -> float:
+    """A fixed CPU-bound job (lane counts of one field in 360 directions); its seconds."""
+    field = Polygon([(0, 0), (900, 0), (900, 500), (500, 500), (500, 250), (0, 250)])
+    holes = _Holes(field)
+    t0 = time.perf_counter()
+    for k in range(360):
+        _main_cost(field, k * math.pi / 360.0, 20.0, holes, PLAIN_RULES)
+    return time.perf_counter() - t0
+
+
+def core_probe() -> tuple[float, float]:
+    """Seconds of the probe job alone, and the slower of two copies run at once (forked): on a
+    machine whose second core is free the two are close; twice the first, it gives nothing."""
+    _probe_work()
+    alone = statistics.median(_probe_work() for _ in range(3))
+    with multiprocessing.get_context("fork").Pool(2) as pool:
+        both = max(pool.map(_probe_work, range(2)))
+    return alone, both
+
+
 def print_speed_bar(paths: list[Path]) -> None:
     """Issue #3's speed bar: the min-turn plan of each thesis-size field, median of runs."""
     print()
     print(
         f"speed bar: fields with <= {SPEED_VERTICES} vertices and <= {SPEED_LANES} lanes plan "
         f"in <= {SPEED_BAR:g} s (min-turn, median of {SPEED_RUNS} runs)"
+    )
+    alone, both = core_probe()
+    print(
+        f"  machine now: a probe job {alone:.3f} s alone, {both:.3f} s as one of two at once "
+        "(the planner's worker gains only where the two are close)"
     )
     times = []
     for path in paths:
@@ -188,6 +217,8 @@ def print_speed_bar(paths: list[Path]) -> None:
     over = sum(t[0] > SPEED_BAR for t in times)
     verdict = "PASS" if over == 0 else "FAIL"
     print(f"  {len(times)} fields, slowest median {worst:.2f} s, {over} over the bar: {verdict}")
+    alone, both = core_probe()
+    print(f"  machine after: the probe {alone:.3f} s alone, {both:.3f} s as one of two at once")
 
 
 def run_job(name: str, fields: list[Polygon], nofly: tuple | list, props: dict) -> dict:
