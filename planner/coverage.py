@@ -42,17 +42,15 @@ def _lines(lanes: Lanes) -> np.ndarray:
 
 def lane_footprint(lanes: Lanes, spacing: float) -> BaseGeometry:
     """Union of the lanes each widened by spacing/2 on both sides, flat ends."""
-    lines = _lines(lanes)
-    if len(lines) == 0:
-        return Polygon()
-    strips = shapely.buffer(lines, spacing / 2.0, cap_style="flat")
-    # A fixed-precision union: the floating one (GEOS 3.14) silently dropped a whole strip
-    # from ~100 nearly parallel, slightly overlapping ones; snapping to 1e-6 m is exact enough.
-    return shapely.union_all(strips, grid_size=LENGTH_EPS)
+    return lane_footprints([lanes], spacing)[0]
 
 
 def lane_footprints(lane_sets: Sequence[Lanes], spacing: float) -> np.ndarray:
-    """`lane_footprint` of each set of lanes (an array of geometries), made together."""
+    """`lane_footprint` of each set of lanes (an array of geometries), made together.
+
+    A fixed-precision union: the floating one (GEOS 3.14) silently dropped a whole strip from
+    ~100 nearly parallel, slightly overlapping ones; snapping to 1e-6 m is exact enough.
+    """
     segments = [lane_segments(lanes) for lanes in lane_sets]
     width = max((len(seg) for seg in segments), default=0)
     if width == 0:

@@ -168,7 +168,6 @@ def _min_turn_layout(
     ahead: dict[int, Future | None] = {}  # the worker's
     mine: dict[int, dict] = {}  # this process's
     search_args = (base_dirs[0], offered)
-    rest_args = (field, spacing, keep_out, rules)
 
     def after(i: int) -> int | None:
         k = searched.index(i) + 1
@@ -189,16 +188,16 @@ def _min_turn_layout(
                 k = after(j)
                 if k is not None:
                     ahead[k] = submit(
-                        pool, _partition_counts, decs[k], *search_args, budget.left, *rest_args
+                        pool, _partition_counts, decs[k], *search_args, budget.left, counter
                     )
-                mine[j] = _partition_counts(decs[j], *search_args, budget.left, *rest_args)
+                mine[j] = _partition_counts(decs[j], *search_args, budget.left, counter)
             counts = taken(job)
         elif counts is None and pool is not None:
             # searched here: the worker meanwhile searches the next one
             j = after(i)
             if j is not None and j not in ahead and j not in mine:
                 ahead[j] = submit(
-                    pool, _partition_counts, decs[j], *search_args, budget.left, *rest_args
+                    pool, _partition_counts, decs[j], *search_args, budget.left, counter
                 )
         search = _Search(dec.cells, dec.thetas, counter, offered, budget, counts)
         for cost, cells, directions in _descents(search, dec, base_dirs[0]):
@@ -245,14 +244,10 @@ def _partition_counts(
     baseline: float,
     offered: Sequence[float],
     left: int,
-    field: Polygon,
-    spacing: float,
-    keep_out: BaseGeometry | None,
-    rules: LaneRules,
+    counter: LaneCounter,
 ) -> dict:
     """The lane counts a partition's `_descents` make with `left` lanes of budget (a search
     ahead, in a worker or here), or until `stopping` (no longer wanted in a worker)."""
-    counter = LaneCounter(field, spacing, keep_out, rules=rules)
     search = _Search(dec.cells, dec.thetas, counter, offered, _Budget(left, stopping))
     _descents(search, dec, baseline)
     return search.counts

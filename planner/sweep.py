@@ -584,21 +584,9 @@ def _lines_to_lanes(
     spacing: float,
     nudge: bool = True,
     gap: float = MERGE_GAP,
-) -> list[Lane]:
-    """Merge each line's intervals, split them at holes, drop tiny pieces: the lanes."""
-    return _lanes_of_lines(lines, holes, thetas, frame, spacing, nudge, gap)[0]
-
-
-def _lanes_of_lines(
-    lines: list[_Line],
-    holes: _Holes,
-    thetas: Sequence[float],
-    frame: float,
-    spacing: float,
-    nudge: bool = True,
-    gap: float = MERGE_GAP,
 ) -> tuple[list[Lane], list[int]]:
-    """`_lines_to_lanes`, and the index of each lane's line."""
+    """Merge each line's intervals, split them at holes, drop tiny pieces: the lanes, and the
+    index of each lane's line."""
     pc = _pieces(lines, holes, frame, spacing, nudge, gap)
     if len(pc.src) == 0:
         return [], []
@@ -710,7 +698,7 @@ def _main_lanes(
     """
     lanes: list[Lane] = []
     for frame, lines in _main_lines(cells, thetas, spacing, holes, fit, rules):
-        lanes.extend(_lines_to_lanes(lines, holes, thetas, frame, spacing, gap=rules.gap))
+        lanes.extend(_lines_to_lanes(lines, holes, thetas, frame, spacing, gap=rules.gap)[0])
     return lanes
 
 
@@ -788,6 +776,7 @@ def _patch_lanes(
         bounds = shapely.bounds(pieces_f).tolist()
         wide: dict[tuple, _Line] = {}
         narrow: list[tuple[int, list[float], float, float]] = []
+        narrow_f = []  # their pieces in the frame
         for n, piece_f, (s_min, t_min, s_max, t_max) in zip(group, pieces_f, bounds, strict=True):
             if s_max - s_min > d:
                 tiling = _own_tiling(s_min, s_max, d, ("patch", n))
@@ -803,6 +792,7 @@ def _patch_lanes(
                 np.linspace(lo, hi, _PATCH_CANDIDATES).tolist(), key=lambda s: abs(s - mid)
             )
             narrow.append((n, cands, t_min, t_max))
+            narrow_f.append(piece_f)
         keys = list(wide)
         _lanes_to(out, wide.values(), [key[1] for key in keys], holes, thetas, frame, d, True)
         if not narrow:
@@ -818,7 +808,7 @@ def _patch_lanes(
         # In the frame a lane's footprint is a box: score each position by what it images.
         c = c_all[src[keep]]
         strips = shapely.box(c - d / 2.0, p0[keep], c + d / 2.0, p1[keep])
-        of = pieces_f[[group.index(narrow[k][0]) for k in (src[keep] // m).tolist()]]
+        of = np.array(narrow_f, dtype=object)[src[keep] // m]
         imaged = shapely.area(shapely.intersection(strips, of))
         hit = np.bincount(src[keep] // m, minlength=len(narrow)) > 0
         lines, owner = [], []
@@ -848,7 +838,7 @@ def _lanes_to(
     nudge: bool,
 ) -> None:
     """`_lines_to_lanes` of all `lines` at once, each line's lanes added to out[owner[line]]."""
-    lanes, line = _lanes_of_lines(list(lines), holes, thetas, frame, spacing, nudge)
+    lanes, line = _lines_to_lanes(list(lines), holes, thetas, frame, spacing, nudge)
     for lane, k in zip(lanes, line, strict=True):
         out[owner[k]].append(lane)
 
