@@ -239,13 +239,17 @@ def test_screening_never_clears_an_entering_path(seed):
     assert blocked > 0  # the case is not trivial
 
 
+def random_matrix(seed: int, n: int) -> tuple[NoFlyMap, np.ndarray, np.ndarray, np.ndarray]:
+    """Three random zones, n x n random poses clear of them, and their plain Dubins lengths."""
+    rng = np.random.default_rng(seed)
+    nofly = NoFlyMap([random_zone(rng) for _ in range(3)], R)
+    q0 = random_poses(rng, nofly, n, 5.0)
+    q1 = random_poses(rng, nofly, n, 5.0)
+    return nofly, q0, q1, dubins_lengths(q0, q1, R)
+
+
 def test_matrix_agrees_with_transitions():
-    rng = np.random.default_rng(5)
-    zones = [random_zone(rng) for _ in range(3)]
-    nofly = NoFlyMap(zones, R)
-    q0 = random_poses(rng, nofly, 20, 5.0)
-    q1 = random_poses(rng, nofly, 20, 5.0)
-    plain = dubins_lengths(q0, q1, R)
+    nofly, q0, q1, plain = random_matrix(5, 20)
     got = detour_lengths(q0, q1, R, nofly, plain)
     assert np.all(got >= plain - 1e-9)
     changed = np.argwhere(got != plain)
@@ -269,12 +273,7 @@ def test_detours_in_a_worker_are_the_detours_in_turn(monkeypatch):
     import planner.detour as detour
     from planner.workers import cores
 
-    rng = np.random.default_rng(11)
-    zones = [random_zone(rng) for _ in range(3)]
-    nofly = NoFlyMap(zones, R)
-    q0 = random_poses(rng, nofly, 40, 5.0)
-    q1 = random_poses(rng, nofly, 40, 5.0)
-    plain = dubins_lengths(q0, q1, R)
+    nofly, q0, q1, plain = random_matrix(11, 40)
     jobs = []
     real = detour.submit
 
