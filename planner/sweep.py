@@ -67,6 +67,10 @@ _SLIVER = 0.25
 # bounds them: cap the slope the offset fitting sees.
 _SLOPE_CAP = 10.0
 _PATCH_ROUNDS = 2
+# Patching stops without measuring the footprint again once the lanes added beat the target
+# by this share of the cells' area: what each covers of the pieces left tracks the area left
+# uncovered to 2e-9 of the cells' (the worst of the bench fields' 229 patch rounds).
+_SURE_SURPLUS = 1e-7
 _PATCH_CANDIDATES = 5
 # Runners-up of the fast single-direction search that are re-ranked with the full sweep.
 _BASELINE_RERANK = 5
@@ -1013,7 +1017,7 @@ def _patch(
             left[near] = shapely.difference(left[near], prints[i])
             deficit -= covered
             added = True
-        if not added:
+        if not added or deficit < -_SURE_SURPLUS * area:
             break
     return lanes
 
