@@ -43,6 +43,7 @@ from planner.sweep import (
     baseline_directions,
     best_sweep,
     direction_sweep,
+    shared_holes,
     single_direction_sweep,
     sweep,
 )
@@ -119,7 +120,7 @@ def min_turn_layout(
     `rules` (LaneRules) place the lanes of every candidate, so that the lanes counted are the
     lanes flown (with `rules.bridge`, pieces across a notch count once).
     """
-    with workers(1) as pool:
+    with shared_holes(), workers(1) as pool:
         return _min_turn_layout(field, spacing, keep_out, rules, pool)
 
 

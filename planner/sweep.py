@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import heapq
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
 
 import numpy as np
@@ -495,6 +497,37 @@ class _Holes:
             geom_f = _to_frame(self.geom, frame) if not self.geom.is_empty else self.geom
             self._edges[frame] = _HoleEdges(geom_f)
         return self._edges[frame]
+
+
+# Within `shared_holes`: the `_Holes` of each (field, keep-out) swept so far. A layout sweeps
+# one field many times (every direction, every finalist), each of which would widen the holes
+# again and turn them to the same frames.
+_holes_cache: ContextVar[dict[tuple[bytes, bytes | None], _Holes] | None] = ContextVar(
+    "swathwing_holes", default=None
+)
+
+
+@contextmanager
+def shared_holes() -> Iterator[None]:
+    """Sweeps inside this block share the prepared holes of their field (one plan's block:
+    the same geometries give the same `_Holes`, so sharing changes no lane)."""
+    token = _holes_cache.set({}) if _holes_cache.get() is None else None
+    try:
+        yield
+    finally:
+        if token is not None:
+            _holes_cache.reset(token)
+
+
+def _holes_of(field: Polygon, keep_out: BaseGeometry | None = None) -> _Holes:
+    """`_Holes(field, keep_out)`, inside `shared_holes` the one made for the same geometries."""
+    cache = _holes_cache.get()
+    if cache is None:
+        return _Holes(field, keep_out)
+    key = (field.wkb, None if keep_out is None else keep_out.wkb)
+    if key not in cache:
+        cache[key] = _Holes(field, keep_out)
+    return cache[key]
 
 
 @dataclass
@@ -1046,7 +1079,7 @@ def sweep(
     if len(cells) != len(thetas):
         raise PlanningError(f"{len(cells)} cells but {len(thetas)} sweep directions")
     _check_spacing(spacing)
-    holes = _Holes(field, keep_out)
+    holes = _holes_of(field, keep_out)
     lanes = _main_lanes(cells, thetas, spacing, holes, rules=rules)
     if target > 0.0:
         lanes = _patch(field, cells, thetas, spacing, holes, lanes, target)
@@ -1073,7 +1106,7 @@ class LaneCounter:
         self.spacing = spacing
         self.fit = fit  # False: skip fitting offsets to holes (faster, a lane off at times)
         self.rules = rules
-        self._holes = _Holes(field, keep_out)
+        self._holes = _holes_of(field, keep_out)
 
     def lanes(self, cell: BaseGeometry, theta: float) -> list[Lane]:
         """The main lanes of `cell` alone in direction `theta` (no patches), never over holes."""
@@ -1133,8 +1166,9 @@ def single_direction_sweep(
     are re-ranked with the full sweep (patches included). Returns (theta, lanes). `rules`: as
     in `sweep`.
     """
-    thetas = baseline_directions(field, spacing, step_deg, keep_out=keep_out, rules=rules)
-    best = best_direction(field, spacing, thetas, keep_out=keep_out, rules=rules)
+    with shared_holes():
+        thetas = baseline_directions(field, spacing, step_deg, keep_out=keep_out, rules=rules)
+        best = best_direction(field, spacing, thetas, keep_out=keep_out, rules=rules)
     assert best is not None
     return best
 
@@ -1155,7 +1189,7 @@ def baseline_directions(
     _check_spacing(spacing)
     if not (math.isfinite(step_deg) and step_deg > 0.0):
         raise PlanningError(f"angle step must be a positive number of degrees, got {step_deg}")
-    holes = _Holes(field, keep_out)
+    holes = _holes_of(field, keep_out)
     n = max(1, math.ceil(180.0 / step_deg - 1e-9))
     thetas = np.radians(np.arange(n) * step_deg)
     bound = _lane_bound(field, thetas, spacing)
@@ -1232,7 +1266,7 @@ def best_direction(
     `rules`: as in `sweep`.
     """
     _check_spacing(spacing)
-    holes = _Holes(field, keep_out)
+    holes = _holes_of(field, keep_out)
     return best_sweep(
         [(th, _direction_sweep(field, th, spacing, holes, rules, at_most)) for th in thetas],
         at_most,
@@ -1251,7 +1285,7 @@ def direction_sweep(
     """The full sweep of the whole field in direction theta (`sweep` of the field as one
     cell); None if its main lanes alone are more than `at_most`."""
     _check_spacing(spacing)
-    return _direction_sweep(field, theta, spacing, _Holes(field, keep_out), rules, at_most)
+    return _direction_sweep(field, theta, spacing, _holes_of(field, keep_out), rules, at_most)
 
 
 def _direction_sweep(
