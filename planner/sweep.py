@@ -215,57 +215,22 @@ def _fitted_tiling(
         return _own_tiling(s_min, s_max, d, key, min_gap)
     # A little weight everywhere spreads the rest of the slack evenly, as the plain tiling does.
     weights = weights + 1e-6 + 1e-3 * weights.max()
-    twice = 2.0 * weights
-    y = np.clip(_water_level(twice, low, d / 2.0, total) / twice, low, d / 2.0)
+    lo_mu, hi_mu = 0.0, float(weights.max() * d)
+    twice, y = 2.0 * weights, np.empty(n + 1)
+    for _ in range(60):  # bisection on mu (np.minimum/maximum: np.clip's overhead is most)
+        mu = (lo_mu + hi_mu) / 2.0
+        np.minimum(np.maximum(np.divide(mu, twice, out=y), low, out=y), d / 2.0, out=y)
+        if y.sum() < total:
+            lo_mu = mu
+        else:
+            hi_mu = mu
+    y = np.clip(hi_mu / twice, low, d / 2.0)
     y *= total / y.sum()
     centres = s_min + y[0] + np.concatenate(([0.0], np.cumsum(d / 2.0 + y[1:-1])))
     mids = (centres[1:] + centres[:-1]) / 2.0
     lo = np.concatenate(([s_min - d], mids))
     hi = np.concatenate((mids, [s_max + d]))
     return _Tiling(centres, lo, hi, tuple((*key, i) for i in range(n)))
-
-
-def _water_level(twice: np.ndarray, low: np.ndarray, high: float, total: float) -> float:
-    """The level mu of the water-filling y = clip(mu / twice, low, high), sum(y) = total: the
-    upper end of 60 bisection steps from [0, max(twice) * high].
-
-    The sum is piecewise linear in mu, with breaks where a term leaves `low` (mu = a) or
-    reaches `high` (mu = b): its exact level mu* comes from prefix sums over the sorted breaks.
-    A step whose midpoint is far from mu* is decided by it; one near it sums y as the plain
-    bisection does, so the result is the plain bisection's to the bit. Needs low.sum() < total
-    < len(twice) * high.
-    """
-    c = 1.0 / twice
-    a, b = twice * low, twice * high
-    breaks = np.unique(np.concatenate((a, b)))
-    # sum(c * clip(mu, a, b)) = sum(c * a) + sum over a < mu of c (mu - a) - same over b < mu
-    level = np.full(len(breaks), float((c * a).sum()))
-    for sign, ends in ((1.0, a), (-1.0, b)):
-        order = np.argsort(ends, kind="stable")
-        e, ce = ends[order], c[order]
-        k = np.searchsorted(e, breaks, side="left")  # the terms with ends below each break
-        cum_c = np.concatenate(([0.0], np.cumsum(ce)))
-        cum_ce = np.concatenate(([0.0], np.cumsum(ce * e)))
-        level += sign * (breaks * cum_c[k] - cum_ce[k])
-    k = min(max(int(np.searchsorted(level, total, side="left")), 1), len(breaks) - 1)
-    span = level[k] - level[k - 1]
-    exact = breaks[k - 1] + (total - level[k - 1]) * (breaks[k] - breaks[k - 1]) / span
-    exact = float(exact) if span > 0 else float(breaks[k])
-    lo_mu, hi_mu = 0.0, float(twice.max() * high)
-    near = 1e-8 * hi_mu  # far beyond the rounding of the sum: the two tests agree there
-    y = np.empty_like(twice)
-    for _ in range(60):
-        mu = (lo_mu + hi_mu) / 2.0
-        if abs(mu - exact) > near:
-            below = mu < exact
-        else:
-            np.minimum(np.maximum(np.divide(mu, twice, out=y), low, out=y), high, out=y)
-            below = bool(y.sum() < total)
-        if below:
-            lo_mu = mu
-        else:
-            hi_mu = mu
-    return hi_mu
 
 
 def _phase_window(s_min: float, s_max: float, spacing: float) -> tuple[float, float]:

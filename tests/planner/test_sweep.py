@@ -332,32 +332,3 @@ def test_baseline_covers_bench_fields_and_avoids_their_holes(name):
     assert coverage_fraction(field, lanes, d) >= RULE
     # Lanes are clipped to the field: none runs wholly outside it.
     assert all(LineString([ln.a, ln.b]).intersects(field) for ln in lanes)
-
-
-def _bisected_level(twice: np.ndarray, low: np.ndarray, high: float, total: float) -> float:
-    """The water level by 60 plain bisection steps (what `_water_level` must give exactly)."""
-    lo, hi = 0.0, float(twice.max() * high)
-    for _ in range(60):
-        mu = (lo + hi) / 2.0
-        if np.clip(mu / twice, low, high).sum() < total:
-            lo = mu
-        else:
-            hi = mu
-    return hi
-
-
-def test_water_level_is_the_bisection_to_the_bit() -> None:
-    from planner.sweep import _water_level
-
-    rng = np.random.default_rng(7)
-    for _ in range(3000):
-        n = int(rng.integers(2, 60)) if rng.random() < 0.95 else int(rng.integers(60, 1500))
-        high = float(rng.uniform(5.0, 40.0))
-        twice = 2.0 * (np.where(rng.random(n) < 0.3, rng.uniform(0.0, 3.0, n), 0.0) + 1e-6)
-        twice += 2e-3 * twice.max()
-        low = np.full(n, float(rng.choice([0.0, 0.3 * high, 0.6 * high])))
-        low[[0, -1]] = 0.0
-        total = float(rng.uniform(low.sum(), n * high))
-        if not low.sum() < total < n * high:
-            continue
-        assert _water_level(twice, low, high, total) == _bisected_level(twice, low, high, total)
