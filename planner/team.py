@@ -1691,15 +1691,15 @@ def _pair_routes(
     """Routes of vehicles i and j over cells ci and cj of `cut` = (i, ci, j, cj), the model
     fitted to new ones; None if either cannot be planned or is longer than `cap`. Both are
     planned all the same (a rejected cut's routes still teach the model), unless `lazy`: then
-    the cell the model rates costlier is planned first, and the other not if that one is
-    rejected (half the planning of a rejected cut)."""
+    the cell the model rates costlier is asked for first, and the other not if that one is
+    rejected (half the planning asked for of a rejected cut; the other is started in a worker
+    meanwhile, if there are workers, and kept should it be asked for later)."""
     i, ci, j, cj = cut
     found: dict[int, Route | None] = {}
     order = [(i, ci), (j, cj)]
     if lazy and model.cost(j, cj) > model.cost(i, ci):
         order.reverse()
-    if not lazy:
-        planner.prefetch(order)
+    planner.prefetch(order[1:] if lazy else order)
     for v, cell in order:
         route, new = planner.route(v, cell)
         if route is not None and new:
