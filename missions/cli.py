@@ -260,6 +260,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
     """Plan missions for the job and write them to the output directory."""
     job = load(args.files)
     options, settings, endurance_s, used = _settings_from(args, job)
+    if args.vehicles > 1:
+        used["altitude_step_m"] = {
+            "value": args.altitude_step,
+            "source": "--altitude-step" if args.altitude_step else "default: one altitude",
+        }
     launches = []
     for text in args.launch:
         lat, lon, hd = _latlon(text, "--launch", True)
@@ -276,6 +281,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 vehicles=args.vehicles,
                 endurance_s=endurance_s,
                 reopt=not args.no_reopt,
+                altitude_step_m=args.altitude_step,
             )
             info = write_outputs(plan, args.output, used, preview=not args.no_preview)
         finally:
@@ -467,6 +473,14 @@ def _print_summary(info: dict, out: str) -> None:
             f"balance {fin['balance']:.3f}; initial split {ini['makespan_m'] / 1000:.2f} km, "
             f"{ini['balance']:.3f}"
         )
+        alts = ", ".join(f"{v['altitude_m']:g}" for v in info["vehicles"])
+        if info["altitude_step_m"] > 0:
+            print(f"altitudes (m, vehicle 1 up): {alts}; landing approaches at one altitude")
+        else:
+            print(
+                f"all vehicles at {alts.split(',')[0]} m: their transits may cross "
+                "(--altitude-step M stacks them)"
+            )
     print(f"written to {out}/")
 
 
@@ -699,6 +713,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-reopt",
         action="store_true",
         help="keep the initial area-balanced team split (no re-optimisation)",
+    )
+    g.add_argument(
+        "--altitude-step",
+        type=_non_negative,
+        default=0.0,
+        metavar="M",
+        help="team: vehicle k flies (k - 1) x M higher (survey, transit and takeoff altitudes) "
+        "so that their paths never cross at one altitude; lanes and photos are laid out for "
+        "the lowest (0: all at one altitude)",
     )
     g.add_argument(
         "--launch",

@@ -38,6 +38,7 @@ class VehiclePlan:
     launch_source: str
     route: Route
     sorties: tuple[tuple[MissionItem, ...], ...]
+    altitude_m: float  # survey altitude (a team's vehicles may be stacked)
 
     def files(self, suffix: str) -> list[str]:
         """File names of this vehicle's missions with this suffix."""
@@ -101,24 +102,28 @@ def plan_job(
     vehicles: int = 1,
     endurance_s: float | None = None,
     reopt: bool = True,
+    altitude_step_m: float = 0.0,
 ) -> JobPlan:
     """Plan the job: routes, missions and the project's own checks of them.
 
     A team (vehicles > 1) splits the field with planner.team (reopt=False keeps the initial,
-    area-balanced split).
+    area-balanced split). Vehicle k (from 1) flies `altitude_step_m` x (k - 1) above the
+    settings' altitudes (`MissionSettings.raised`), so that no two cross at one altitude; lanes
+    and photos stay those of the lowest (higher vehicles image wider, with more overlap).
 
     With an endurance, a vehicle whose sorties need longer flights is refused with the
     shortfall (MissionError).
     """
     t0 = time.perf_counter()
     resolved = resolve_launches(job, launches, vehicles)
+    stacked = [settings.raised(k * altitude_step_m) for k in range(vehicles)]
     centroid = unary_union(list(job.fields)).centroid
-    starts = [takeoff_pose(launch, settings) for launch, _ in resolved]
+    starts = [takeoff_pose(launch, s) for (launch, _), s in zip(resolved, stacked, strict=True)]
     ends = [
-        landing_pattern(launch, settings, came_from=(centroid.x, centroid.y)).entry
+        landing_pattern(launch, s, came_from=(centroid.x, centroid.y)).entry
         if settings.end == "land"
         else None
-        for launch, _ in resolved
+        for (launch, _), s in zip(resolved, stacked, strict=True)
     ]
     team: dict = {}
     if vehicles == 1:
@@ -146,12 +151,13 @@ def plan_job(
                 "range_m": split.range_m,
             },
             "initial": dict(split.initial),
+            "altitude_step_m": altitude_step_m,
         }
     plans = []
-    for k, ((launch, source), route) in enumerate(zip(resolved, routes, strict=True)):
+    for k, ((launch, source), route, s) in enumerate(zip(resolved, routes, stacked, strict=True)):
         report("missions", k, len(routes))
-        sorties = build_sorties(route, job.frame, settings, launch, nofly=list(job.nofly) or None)
-        plans.append(VehiclePlan(k + 1, launch, source, route, tuple(sorties)))
+        sorties = build_sorties(route, job.frame, s, launch, nofly=list(job.nofly) or None)
+        plans.append(VehiclePlan(k + 1, launch, source, route, tuple(sorties), s.altitude_m))
     report("checks", 0, 1)
     check = check_missions(
         [s for v in plans for s in v.sorties],
@@ -209,6 +215,7 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
                     for f, m in zip(files, checked, strict=True)
                 ],
                 "launch": {"source": v.launch_source},
+                "altitude_m": round(v.altitude_m, 2),
                 "transects": len(v.route.transects),
                 "turns": max(0, len(v.route.transects) - 1),
                 "path_length_m": round(length, 1),
@@ -235,6 +242,8 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
             # the initial split's on the same measure: the re-optimisation's effect
             "split": {k: round(float(x), 4) for k, x in final.items()},
             "initial": {k: round(float(x), 4) for k, x in plan.team["initial"].items()},
+            # vehicle k flies this much higher than vehicle k - 1 (0: all at one altitude)
+            "altitude_step_m": round(plan.team["altitude_step_m"], 2),
         }
     return {
         "field": ", ".join(plan.job.field_names),

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from numbers import Real
 
 from missions.errors import MissionError
@@ -111,6 +111,24 @@ class MissionSettings:
             or self.max_items < 1
         ):
             raise MissionError(f"max_items must be an integer >= 1, got {self.max_items!r}")
+
+    def raised(self, metres: float) -> MissionSettings:
+        """These settings with the survey, transit and takeoff altitudes `metres` higher (a
+        team's vehicle stacked above another); the landing approach stays as it is."""
+        if not _finite(metres) or metres < 0:
+            raise MissionError(f"altitude raise must be a number >= 0, got {metres!r}")
+        if metres == 0:
+            return self
+        return replace(
+            self,
+            altitude_m=self.altitude_m + metres,
+            transit_altitude_m=None
+            if self.transit_altitude_m is None
+            else self.transit_altitude_m + metres,
+            takeoff_altitude_m=None
+            if self.takeoff_altitude_m is None
+            else self.takeoff_altitude_m + metres,
+        )
 
     @property
     def transit_altitude(self) -> float:

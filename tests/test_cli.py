@@ -94,6 +94,7 @@ BAD_PLAN = {
     "launch text": (["--launch", "north"], "expected LAT,LON[,HEADING]"),
     "too few items": (["--max-items", "5"], "max_items = 5 is too small"),
     "zero vehicles": (["--vehicles", "0"], "argument --vehicles: must be an integer >= 1"),
+    "negative altitude step": (["--altitude-step", "-10"], "argument --altitude-step: must be"),
     "unknown option": (["--colour", "red"], "unrecognized arguments: --colour red"),
     "bad strategy": (["--strategy", "spiral"], "argument --strategy: invalid choice"),
     "low altitude": (["--altitude", "5"], "takeoff_altitude_m"),

@@ -11,7 +11,7 @@ from pymavlink import mavwp
 from geo.read import load
 from missions.check import check_missions, violations
 from missions.formats import read_plan_items
-from missions.item import DO_LAND_START, NAV_LAND, NAV_TAKEOFF
+from missions.item import DO_LAND_START, NAV_LAND, NAV_TAKEOFF, NAV_WAYPOINT
 from missions.run import plan_job, write_outputs
 from missions.vehicle import MissionSettings
 from planner.plan import PlanOptions
@@ -121,3 +121,29 @@ def test_team_missions_split_the_field_and_pass_the_rules(tmp_path, mission_raw,
     for k in (1, 2, 3):
         p = tmp_path / "team" / f"vehicle-{k}.plan"
         assert len(mission_raw.import_qgroundcontrol_mission(str(p)).mission_items) > 0
+
+
+def test_a_team_stacked_by_altitude_flies_each_vehicle_at_its_own(tmp_path):
+    job = load([DATA / "farm-60ha-convex.geojson"])
+    props = job.field_properties[0]
+    settings = MissionSettings(trigger_distance_m=30.0, transit_altitude_m=100.0)
+    options = PlanOptions(
+        props["lane_spacing_m"], props["turn_radius_m"], min_lane_length=settings.switch_distance_m
+    )
+    plan = plan_job(job, options, settings, vehicles=3, altitude_step_m=20.0)
+    info = write_outputs(plan, tmp_path / "stacked", preview=False)
+    assert violations(plan.check) == [] and plan.check["coverage_fraction"] >= 0.995
+    assert [v["altitude_m"] for v in info["vehicles"]] == [120.0, 140.0, 160.0]
+    assert info["altitude_step_m"] == 20.0
+    for k, v in enumerate(plan.vehicles):
+        items = [it for sortie in v.sorties for it in sortie]
+        takeoff = next(it for it in items if it.command == NAV_TAKEOFF)
+        assert takeoff.alt == pytest.approx(120.0 + 20.0 * k)  # clearance: the survey altitude
+        heights = {round(it.alt, 6) for it in items if it.command == NAV_WAYPOINT}
+        # survey and transit waypoints raised alike; the landing pattern's stay as they are
+        assert {120.0 + 20.0 * k, 100.0 + 20.0 * k} <= heights
+    # lanes laid out for the lowest vehicle: the same spacing for all
+    assert info["lane_spacing_m"] == props["lane_spacing_m"]
+    assert MissionSettings().raised(0.0) == MissionSettings()
+    with pytest.raises(ValueError, match="altitude raise"):
+        MissionSettings().raised(-1.0)
