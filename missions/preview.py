@@ -262,6 +262,7 @@ def vehicle_rows(info: dict) -> list[tuple[str, list[str]]]:
         return out
 
     rows = [
+        ("altitude m", col("altitude_m")),
         ("transects", col("transects")),
         ("turns", col("turns")),
         ("path km", col("path_length_m", 1e-3, 2)),
