@@ -7,7 +7,8 @@
     initial split flown as it is (`reopt=False`): the longest mission's reduction and the range of
     mission lengths' reduction, averaged over the fields (bars: >= 28 % and >= 84 %). "even" is
     what perfect balance of the initial split's total work would give (1 - mean / longest): the
-    initial split is area-balanced, the thesis's were drawn by hand.
+    initial split is area-balanced, the thesis's were drawn by hand. The range against the
+    longest mission, before and after, is printed beside the thesis's own (its Tables 5.1-5.2).
 (2) Balance: N = 2..5 vehicles all launched from the south-west bounding-box corner offset 100 m:
     longest / mean mission length (bar: <= 1.10 on every field and N).
 (3) Speed: 4 vehicles (corners) on farm-150ha-u-two-holes, whole `plan_team` call (bar: <= 10 s).
@@ -35,6 +36,10 @@ from planner.team import plan_team  # noqa: E402
 DEFAULT_FIELDS = ROOT.parent / "shared" / "bench" / "fields"
 OFFSET = 100.0
 SPEED_FIELD = "farm-150ha-u-two-holes"
+# (range, longest) of the tour lengths of the thesis's five shapes, before and after its
+# re-optimisation (Table 5.2 ranges, Table 5.1 longest tours)
+THESIS_OLD = [(14.5, 30.7), (157.4, 187.6), (142.5, 184.6), (122.4, 184.1), (89.8, 162.9)]
+THESIS_NEW = [(3.4, 26.0), (3.0, 115.4), (28.5, 125.9), (22.6, 132.7), (14.5, 117.1)]
 
 
 def corners(bounds: tuple[float, float, float, float]) -> list[tuple[float, float, float]]:
@@ -149,6 +154,16 @@ def main() -> int:
         print(f"mean longest-mission reduction: {100 * gain:.1f} % (bar >= 28 %)")
         print(f"  (balancing the initial split's work perfectly would give {100 * even:.1f} %)")
         print(f"mean range reduction:           {100 * rgain:.1f} % (bar >= 84 %)")
+        # the same ranges against the longest mission, beside the thesis's (Tables 5.1 and 5.2,
+        # tour lengths, old -> new): its hand-drawn initial splits started far less even
+        ends = statistics.mean(r["opt_range_m"] / r["opt_makespan_m"] for r in rows)
+        starts = statistics.mean(r["base_range_m"] / r["base_makespan_m"] for r in rows)
+        thesis_ends = statistics.mean(rng / mk for rng, mk in THESIS_NEW)
+        thesis_starts = statistics.mean(rng / mk for rng, mk in THESIS_OLD)
+        print(
+            f"range / longest mission, mean:  {starts:.3f} -> {ends:.3f} "
+            f"(the thesis's: {thesis_starts:.3f} -> {thesis_ends:.3f})"
+        )
         print(f"initial split == reopt=False:   {all(r['initial_matches_no_reopt'] for r in rows)}")
         out["thesis_like"] = rows
         speed = [r for r in rows if r["field"] == SPEED_FIELD]
