@@ -1713,6 +1713,28 @@ def _pair_routes(
     return ri, rj
 
 
+def _prefetch_cuts(
+    planner: _Routes,
+    model: _RouteModel,
+    i: int,
+    j: int,
+    cuts: Sequence[tuple[Polygon, Polygon]],
+    lazy: bool,
+) -> None:
+    """Start the routes that `_pair_routes` will ask for over these cuts of vehicles i and j,
+    all at once (the workers plan them side by side): both cells of each, or if `lazy` the one
+    it asks for first (as the model rates them now)."""
+    jobs = []
+    for ci, cj in cuts:
+        if not lazy:
+            jobs += [(i, ci), (j, cj)]
+        elif model.cost(j, cj) > model.cost(i, ci):
+            jobs.append((j, cj))
+        else:
+            jobs.append((i, ci))
+    planner.prefetch(jobs)
+
+
 def _polish(
     area: Polygon,
     best: tuple[tuple[Polygon, ...], tuple[Route, ...]],
@@ -1747,7 +1769,9 @@ def _polish(
             if {i, j} == last:
                 continue  # their union was just re-cut at the best of its candidates
             top = None
-            for ci, cj in team.recuts(i, j, tries, shares):
+            cuts = team.recuts(i, j, tries, shares)
+            _prefetch_cuts(planner, model, i, j, cuts, wide)
+            for ci, cj in cuts:
                 pair = _pair_routes(planner, model, (i, ci, j, cj), lengths[i] - _GAIN, wide)
                 if pair is None:
                     continue
@@ -1819,7 +1843,9 @@ def _even(
             # shortest; the longest route's pairs last: `_polish` has just tried their cuts
             pairs.sort(key=lambda p: (lengths[p[0]] >= longest, -lengths[p[0]], lengths[p[1]]))
         for i, j in pairs:
-            for ci, cj in team.recuts(i, j, tries, shares):
+            cuts = team.recuts(i, j, tries, shares)
+            _prefetch_cuts(planner, model, i, j, cuts, wide)
+            for ci, cj in cuts:
                 pair = _pair_routes(planner, model, (i, ci, j, cj), longest + _GAIN, wide)
                 if pair is None:
                     continue
