@@ -1696,9 +1696,7 @@ def _pair_routes(
     meanwhile, if there are workers, and kept should it be asked for later)."""
     i, ci, j, cj = cut
     found: dict[int, Route | None] = {}
-    order = [(i, ci), (j, cj)]
-    if lazy and model.cost(j, cj) > model.cost(i, ci):
-        order.reverse()
+    order = _asking_order(model, cut, lazy)
     planner.prefetch(order[1:] if lazy else order)
     for v, cell in order:
         route, new = planner.route(v, cell)
@@ -1726,13 +1724,20 @@ def _prefetch_cuts(
     it asks for first (as the model rates them now)."""
     jobs = []
     for ci, cj in cuts:
-        if not lazy:
-            jobs += [(i, ci), (j, cj)]
-        elif model.cost(j, cj) > model.cost(i, ci):
-            jobs.append((j, cj))
-        else:
-            jobs.append((i, ci))
+        order = _asking_order(model, (i, ci, j, cj), lazy)
+        jobs += order[:1] if lazy else order
     planner.prefetch(jobs)
+
+
+def _asking_order(
+    model: _RouteModel, cut: tuple[int, Polygon, int, Polygon], lazy: bool
+) -> list[tuple[int, Polygon]]:
+    """The (vehicle, cell) routes of a cut in the order `_pair_routes` asks for them: if
+    `lazy`, the cell the model rates costlier first."""
+    i, ci, j, cj = cut
+    if lazy and model.cost(j, cj) > model.cost(i, ci):
+        return [(j, cj), (i, ci)]
+    return [(i, ci), (j, cj)]
 
 
 def _polish(
