@@ -478,8 +478,8 @@ def _print_summary(info: dict, out: str) -> None:
             print(f"altitudes (m, vehicle 1 up): {alts}; landing approaches at one altitude")
         else:
             print(
-                f"all vehicles at {alts.split(',')[0]} m: their transits may cross "
-                "(--altitude-step M stacks them)"
+                f"all vehicles at {info['vehicles'][0]['altitude_m']:g} m: their transits may "
+                "cross (--altitude-step M stacks them)"
             )
     print(f"written to {out}/")
 

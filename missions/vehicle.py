@@ -117,8 +117,6 @@ class MissionSettings:
         team's vehicle stacked above another); the landing approach stays as it is."""
         if not _finite(metres) or metres < 0:
             raise MissionError(f"altitude raise must be a number >= 0, got {metres!r}")
-        if metres == 0:
-            return self
         return replace(
             self,
             altitude_m=self.altitude_m + metres,
