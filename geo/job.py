@@ -38,11 +38,13 @@ class Launch:
 
 @dataclass(frozen=True)
 class Job:
-    """Everything the input files say: fields, no-fly zones, launch points."""
+    """Everything the input files say: fields, no-fly zones, launch points, and the team cells
+    an operator drew (role "cell": the split of the one field among the vehicles)."""
 
     fields: tuple[Area, ...]
     nofly: tuple[Area, ...]
     launches: tuple[Launch, ...]
+    cells: tuple[Area, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -65,6 +67,11 @@ class LocalJob:
     field_properties: tuple[dict, ...]
     nofly: tuple[Polygon, ...]
     launches: tuple[LocalLaunch, ...]
+    # drawn team cells, clipped to the field and checked to partition it (`team_cells`), with
+    # their names and, if the file says (property "vehicle"), the vehicle (from 1) of each
+    cells: tuple[Polygon, ...] = ()
+    cell_names: tuple[str, ...] = ()
+    cell_vehicles: tuple[int, ...] = ()
 
     def launch_points(self) -> list[Point]:
         """Launch positions as shapely points."""

@@ -1,4 +1,5 @@
-"""Read fields, no-fly zones and launch points from GeoJSON, KML, QGroundControl .plan and WKT."""
+"""Read fields, no-fly zones, launch points and drawn team cells from GeoJSON, KML,
+QGroundControl .plan and WKT."""
 
 from __future__ import annotations
 
@@ -21,9 +22,10 @@ from geo.validate import (
     check_polygon,
     check_ring_simple,
     clean_ring,
+    team_cells,
 )
 
-ROLES = ("field", "nofly", "launch")
+ROLES = ("field", "nofly", "launch", "cell")
 SUFFIXES = {
     ".geojson": "geojson",
     ".json": "geojson",
@@ -167,20 +169,21 @@ def _kml(path: Path, raw: _Raw) -> None:
         names = q(pm, "./*[local-name()='name']/text()")
         name = names[0].strip() if names else f"{path.stem} #{i}"
         where = f"{path}: placemark {i} '{name}'"
-        role_vals = q(
-            pm,
-            ".//*[local-name()='Data'][@name='role']/*[local-name()='value']/text()"
-            " | .//*[local-name()='SimpleData'][@name='role']/text()",
-        )
+
+        def data(key: str, pm=pm) -> list:
+            return q(
+                pm,
+                f".//*[local-name()='Data'][@name='{key}']/*[local-name()='value']/text()"
+                f" | .//*[local-name()='SimpleData'][@name='{key}']/text()",
+            )
+
+        role_vals = data("role")
         explicit = role_vals[0] if role_vals else None
         if explicit is None:
             low = name.lower().replace("-", "").replace(" ", "")
             explicit = next((r for r in ROLES if low.startswith(r)), None)
-        heading = q(
-            pm,
-            ".//*[local-name()='Data'][@name='heading_deg']/*[local-name()='value']/text()"
-            " | .//*[local-name()='SimpleData'][@name='heading_deg']/text()",
-        )
+        heading, vehicle = data("heading_deg"), data("vehicle")
+        props = {"name": name} | ({"vehicle": vehicle[0]} if vehicle else {})
         for k, poly in enumerate(q(pm, ".//*[local-name()='Polygon']")):
             sub = f"{where}, polygon {k}"
             role = _role(explicit, sub, "field")
@@ -191,7 +194,7 @@ def _kml(path: Path, raw: _Raw) -> None:
             if not outer:
                 raise InputError(f"{sub}: Polygon without outerBoundaryIs")
             rings = [_kml_coords(outer[0].text, sub)] + [_kml_coords(r.text, sub) for r in inner]
-            raw.areas.append(_RawArea(name, role, sub, rings, {"name": name}))
+            raw.areas.append(_RawArea(name, role, sub, rings, props))
         for k, pt in enumerate(q(pm, ".//*[local-name()='Point']/*[local-name()='coordinates']")):
             sub = f"{where}, point {k}"
             if _role(explicit, sub, "launch") != "launch":
@@ -309,6 +312,7 @@ def read_job(paths: Sequence[str | Path]) -> Job:
     areas = _clean_areas(raw.areas)
     fields = tuple(a for a, r in zip(areas, raw.areas, strict=True) if r.role == "field")
     nofly = tuple(a for a, r in zip(areas, raw.areas, strict=True) if r.role == "nofly")
+    cells = tuple(a for a, r in zip(areas, raw.areas, strict=True) if r.role == "cell")
     ref = float(fields[0].polygon.exterior.coords[0][0])
     launches = tuple(
         Launch(
@@ -316,7 +320,7 @@ def read_job(paths: Sequence[str | Path]) -> Job:
         )
         for q in raw.launches
     )
-    return Job(fields, nofly, launches)
+    return Job(fields, nofly, launches, cells)
 
 
 def _clean_areas(raws: Iterable[_RawArea]) -> list[Area]:
@@ -384,7 +388,57 @@ def localize(job: Job, frame: LocalFrame | None = None) -> LocalJob:
         heading = None if q.heading_deg is None else math.radians(90.0 - q.heading_deg)
         launches.append(LocalLaunch(float(x[0]), float(y[0]), heading, q.id))
     props = tuple(a.properties for a in job.fields)
-    return LocalJob(frame, fields, tuple(a.name for a in job.fields), props, nofly, tuple(launches))
+    cells: tuple[Polygon, ...] = ()
+    pins: tuple[int, ...] = ()
+    if job.cells:
+        if len(fields) != 1:
+            raise InputError(
+                f"{job.cells[0].where}: team cells split one field; this job has {len(fields)}"
+            )
+        drawn = [_local_polygon(a, frame) for a in job.cells]
+        cells = team_cells(fields[0], drawn, [a.where for a in job.cells], frame.to_geo)
+        pins = cell_vehicles(job.cells)
+    return LocalJob(
+        frame,
+        fields,
+        tuple(a.name for a in job.fields),
+        props,
+        nofly,
+        tuple(launches),
+        cells,
+        tuple(a.name for a in job.cells),
+        pins,
+    )
+
+
+def cell_vehicles(cells: Sequence[Area]) -> tuple[int, ...]:
+    """The vehicle (from 1) each drawn cell is for, from its "vehicle" property: all cells say,
+    each a different vehicle of 1..len(cells), or none does (empty)."""
+    given = [a.properties.get("vehicle") for a in cells]
+    if all(v is None for v in given):
+        return ()
+    out = []
+    for a, v in zip(cells, given, strict=True):
+        if v is None:
+            raise InputError(
+                f"{a.where}: has no 'vehicle' property while other cells have one (give all "
+                "cells a vehicle, or none)"
+            )
+        try:
+            x = float(str(v).strip())
+        except ValueError:
+            x = math.nan
+        if not x.is_integer():
+            raise InputError(f"{a.where}: vehicle '{v}' is not a whole number")
+        k = int(x)
+        if not 1 <= k <= len(cells):
+            raise InputError(
+                f"{a.where}: vehicle {k} is not one of 1..{len(cells)} (one per drawn cell)"
+            )
+        if k in out:
+            raise InputError(f"{a.where}: vehicle {k} is given to two cells")
+        out.append(k)
+    return tuple(out)
 
 
 def load(paths: Sequence[str | Path]) -> LocalJob:

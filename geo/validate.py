@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
+import shapely
 from shapely.geometry import LineString, Polygon
+from shapely.geometry.polygon import orient
 
 from geo.errors import InputError
 
@@ -14,6 +16,9 @@ from geo.errors import InputError
 MIN_AREA_M2 = 100.0  # smaller than a tenth of a lane squared at any sensible spacing
 MAX_EXTENT_M = 50_000.0  # the local-plane (azimuthal equidistant) frame is exact to ~1 ppm here
 MAX_ABS_LAT = 85.0  # beyond this a local plane around the field is not trustworthy
+# Drawn team cells may miss or overlap this much of the field (the slivers of drawing shared
+# edges by hand); the team planner accepts partitions to the same tolerance.
+CELL_SLIVER = 1e-4
 
 
 def check_coordinate(lon: float, lat: float, where: str) -> None:
@@ -130,3 +135,48 @@ def check_polygon(exterior: Polygon, holes: list[Polygon], where: str) -> Polygo
 
         raise InputError(f"{where}: invalid polygon: {explain_validity(poly)}")
     return poly
+
+
+def team_cells(
+    field: Polygon, drawn: Sequence[Polygon], wheres: Sequence[str], to_geo: Callable
+) -> tuple[Polygon, ...]:
+    """Drawn team cells clipped to the field, if they partition it: each one piece of the
+    field, overlapping no other and leaving none of it out, beyond CELL_SLIVER of its area.
+    Overlap slivers go to the cell drawn first."""
+    sliver = CELL_SLIVER * field.area
+    out: list[Polygon] = []
+    for cell, where in zip(drawn, wheres, strict=True):
+        parts = [g for g in shapely.get_parts(cell.intersection(field)) if g.area > sliver]
+        parts = [g for g in parts if isinstance(g, Polygon)]
+        if not parts:
+            raise InputError(f"{where}: does not overlap the field")
+        if len(parts) > 1:
+            raise InputError(
+                f"{where}: covers {len(parts)} separate parts of the field; a vehicle's cell "
+                "must be one piece (split it, or join the parts)"
+            )
+        out.append(parts[0])
+    for j in range(len(out)):
+        for i in range(j):
+            shared = out[i].intersection(out[j]).area
+            if shared > sliver:
+                raise InputError(
+                    f"{wheres[j]}: overlaps {wheres[i]} by {shared / 1e4:.2f} ha of the field "
+                    "(cells may share edges, not ground)"
+                )
+    gap = field.difference(shapely.union_all(out))
+    if gap.area > sliver:
+        p = gap.representative_point()
+        lon, lat = to_geo(np.array([p.x]), np.array([p.y]))
+        raise InputError(
+            f"the drawn team cells leave {gap.area / 1e4:.2f} ha of the field "
+            f"({100 * gap.area / field.area:.2f} %) in no cell, e.g. near lat {float(lat[0]):.7f}, "
+            f"lon {float(lon[0]):.7f}"
+        )
+    cells = []
+    for j, cell in enumerate(out):
+        if j:
+            rest = cell.difference(shapely.union_all(out[:j]))
+            cell = max(shapely.get_parts(rest), key=lambda g: g.area)
+        cells.append(orient(cell, 1.0))
+    return tuple(cells)

@@ -98,6 +98,15 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     report = {
         "frame": {"lat0": round(job.frame.lat0, 9), "lon0": round(job.frame.lon0, 9)},
         "fields": [_field_report(job, i, args.spacing) for i in range(len(job.fields))],
+        # team cells drawn in the files, as clipped to the field
+        "cells": [
+            {
+                "name": name,
+                "area_ha": round(c.area / 1e4, 4),
+                "vehicle": job.cell_vehicles[k] if job.cell_vehicles else None,
+            }
+            for k, (name, c) in enumerate(zip(job.cell_names, job.cells, strict=True))
+        ],
     }
     if args.json:
         print(json.dumps(report, indent=1))
@@ -123,6 +132,9 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     for q in report["fields"][0]["launch"]:
         hd = "" if q["heading_deg"] is None else f", heading {q['heading_deg']:g}°"
         print(f"launch {q['id'] or '-'}: lat {q['lat']:.7f}, lon {q['lon']:.7f}{hd}")
+    for c in report["cells"]:
+        who = "" if c["vehicle"] is None else f", for vehicle {c['vehicle']}"
+        print(f"team cell '{c['name']}': {c['area_ha']:.2f} ha of the field{who}")
     return 0
 
 
@@ -260,7 +272,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     """Plan missions for the job and write them to the output directory."""
     job = load(args.files)
     options, settings, endurance_s, used = _settings_from(args, job)
-    if args.vehicles > 1:
+    # drawn team cells say how many vehicles, unless --vehicles does
+    vehicles = args.vehicles or len(job.cells) or 1
+    if vehicles > 1:
         used["altitude_step_m"] = {
             "value": args.altitude_step,
             "source": "--altitude-step" if args.altitude_step else "default: one altitude",
@@ -278,7 +292,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 options,
                 settings,
                 launches,
-                vehicles=args.vehicles,
+                vehicles=vehicles,
                 endurance_s=endurance_s,
                 reopt=not args.no_reopt,
                 altitude_step_m=args.altitude_step,
@@ -471,7 +485,7 @@ def _print_summary(info: dict, out: str) -> None:
         print(
             f"routes (launch to landing entry): longest {fin['makespan_m'] / 1000:.2f} km, "
             f"balance {fin['balance']:.3f}; initial split {ini['makespan_m'] / 1000:.2f} km, "
-            f"{ini['balance']:.3f}"
+            f"{ini['balance']:.3f} ({info['initial_split']})"
         )
         alts = ", ".join(f"{v['altitude_m']:g}" for v in info["vehicles"])
         if info["altitude_step_m"] > 0:
@@ -704,15 +718,16 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument(
         "--vehicles",
         type=_count,
-        default=1,
         metavar="N",
         help="vehicles in the team: the field is split to minimise the longest mission "
-        "(vehicles without a --launch of their own launch from the first one)",
+        "(vehicles without a --launch of their own launch from the first one); default: one "
+        "per team cell drawn in the field file (role cell), else 1",
     )
     g.add_argument(
         "--no-reopt",
         action="store_true",
-        help="keep the initial area-balanced team split (no re-optimisation)",
+        help="keep the initial team split (the drawn cells, else area-balanced strips): no "
+        "re-optimisation",
     )
     g.add_argument(
         "--altitude-step",

@@ -106,15 +106,23 @@ def plan_job(
 ) -> JobPlan:
     """Plan the job: routes, missions and the project's own checks of them.
 
-    A team (vehicles > 1) splits the field with planner.team (reopt=False keeps the initial,
-    area-balanced split). Vehicle k (from 1) flies `altitude_step_m` x (k - 1) above the
-    settings' altitudes (`MissionSettings.raised`), so that no two cross at one altitude; lanes
-    and photos stay those of the lowest (higher vehicles image wider, with more overlap).
+    A team (vehicles > 1) splits the field with planner.team, starting from the cells drawn in
+    the field file (`job.cells`, one per vehicle, kept with their vehicles if the file names
+    them) or from area-balanced strips; reopt=False keeps that initial split. Vehicle k (from
+    1) flies `altitude_step_m` x (k - 1) above the settings' altitudes
+    (`MissionSettings.raised`), so that no two cross at one altitude; lanes and photos stay
+    those of the lowest (higher vehicles image wider, with more overlap).
 
     With an endurance, a vehicle whose sorties need longer flights is refused with the
     shortfall (MissionError).
     """
     t0 = time.perf_counter()
+    if job.cells and len(job.cells) != vehicles:
+        raise MissionError(
+            f"the field file draws {len(job.cells)} team cells for {vehicles} "
+            f"vehicle{'s' if vehicles > 1 else ''}: one cell per vehicle "
+            f"(--vehicles {len(job.cells)})"
+        )
     resolved = resolve_launches(job, launches, vehicles)
     stacked = [settings.raised(k * altitude_step_m) for k in range(vehicles)]
     centroid = unary_union(list(job.fields)).centroid
@@ -136,7 +144,25 @@ def plan_job(
                 f"--vehicles {vehicles}: a team splits one field; this job has "
                 f"{len(job.fields)} (plan them one by one)"
             )
-        split = plan_team(job.fields[0], starts, options, nofly=job.nofly, ends=ends, reopt=reopt)
+        initial, source = None, "area-balanced strips"
+        if job.cells:
+            # vehicle v's cell first for v = 1, 2, ..., if the file says which is whose
+            initial = list(job.cells)
+            if job.cell_vehicles:
+                initial = [job.cells[job.cell_vehicles.index(v)] for v in range(1, vehicles + 1)]
+            source = f"{len(job.cells)} cells drawn in the field file, " + (
+                "each for the vehicle it names" if job.cell_vehicles else "assigned to vehicles"
+            )
+        split = plan_team(
+            job.fields[0],
+            starts,
+            options,
+            nofly=job.nofly,
+            ends=ends,
+            reopt=reopt,
+            initial=initial,
+            pinned=bool(job.cell_vehicles),
+        )
         routes = list(split.routes)
         msa = sum(r.metrics.get("sum_min_altitude_m", 0.0) for r in routes)
         cover = Coverage(split.cells, (), msa)
@@ -151,6 +177,7 @@ def plan_job(
                 "range_m": split.range_m,
             },
             "initial": dict(split.initial),
+            "initial_split": source,
             "altitude_step_m": altitude_step_m,
         }
     plans = []
@@ -242,6 +269,8 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
             # the initial split's on the same measure: the re-optimisation's effect
             "split": {k: round(float(x), 4) for k, x in final.items()},
             "initial": {k: round(float(x), 4) for k, x in plan.team["initial"].items()},
+            # where the initial split came from: area-balanced strips or the drawn cells
+            "initial_split": plan.team["initial_split"],
             # vehicle k flies this much higher than vehicle k - 1 (0: all at one altitude)
             "altitude_step_m": round(plan.team["altitude_step_m"], 2),
         }

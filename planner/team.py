@@ -68,6 +68,7 @@ import shapely
 import visilibity as vis
 from shapely.geometry import LineString, Point, Polygon
 from shapely.geometry.polygon import orient
+from shapely.ops import polylabel
 
 from planner.altitude import edges_min_altitude, min_altitude, ring_edges
 from planner.errors import PlanningError
@@ -799,9 +800,13 @@ class _Objective:
         c1: float,
         c2: float,
         theta: float | None = None,
+        anchors: Sequence[Point] | None = None,
     ) -> None:
         self.starts = [(float(x), float(y)) for x, y in starts]
         self.points = [Point(x, y) for x, y in self.starts]
+        # pinned cells (`anchors`): vehicle i's cell always holds anchors[i], so no re-cut
+        # hands a vehicle's cell to the other vehicle of the pair
+        self.anchors = None if anchors is None else list(anchors)
         # the field's minimum-altitude direction: chords parallel to its lanes are tried too
         self.theta = theta
         self.r = 0.5 * spacing
@@ -821,6 +826,11 @@ class _Objective:
     def chords(self, cutter: _Cutter) -> list[tuple[float, float]]:
         """Cuts to try besides Algorithm 7's (none: the thesis's search)."""
         return []
+
+    def keeps(self, i: int, ci: Polygon, j: int, cj: Polygon) -> bool:
+        """Whether cells ci, cj may go to vehicles i, j: each holds its anchor, if pinned."""
+        a = self.anchors
+        return a is None or (ci.intersects(a[i]) and cj.intersects(a[j]))
 
 
 class _Team:
@@ -1082,7 +1092,8 @@ class _Team:
                         if pieces is None:
                             continue
                         cost_i, cost_j, ci, cj = costs(pieces)[side]
-                        found.append((max(cost_i, cost_j), cost_i + cost_j, ci, cj))
+                        if obj.keeps(i, ci, j, cj):
+                            found.append((max(cost_i, cost_j), cost_i + cost_j, ci, cj))
         found.sort(key=lambda g: g[:2])
         total = self.cells[i].area + self.cells[j].area
         out: list[tuple[Polygon, Polygon]] = []
@@ -1127,8 +1138,12 @@ class _Team:
             s0, s1 = obj.shape(p0), obj.shape(p1)
             opts = []
             for ci, cj, si, sj in ((p0, p1, s0, s1), (p1, p0, s1, s0)):
+                if not obj.keeps(i, ci, j, cj):
+                    continue
                 cost_i, cost_j = obj.cost(i, ci, si), obj.cost(j, cj, sj)
                 opts.append((max(cost_i, cost_j), cost_i + cost_j, ci, cj, cost_i, cost_j))
+            if not opts:
+                return None
             m, _, ci, cj, cost_i, cost_j = min(opts, key=lambda o: o[:2])
             if collect is not None:
                 collect.append((m, ci, cj, cost_i, cost_j))
@@ -1268,11 +1283,14 @@ def team_split(
     reopt: bool = True,
     time_budget_s: float | None = None,
     initial: Sequence[Polygon] | None = None,
+    pinned: bool = False,
 ) -> TeamSplit:
     """One cell per launch point minimising the largest χ (Algorithms 4-7).
 
     `initial`: cells to start from instead of `initial_split` (e.g. drawn by hand, as in the
-    thesis); they are assigned to the vehicles optimally all the same.
+    thesis); they are assigned to the vehicles optimally all the same, unless `pinned`: then
+    vehicle i starts from initial[i], and its cell keeps that one's `anchors` point through
+    every re-cut (no step hands it the other vehicle's side).
     """
     _check_search(search, k_samples)
     _check_spacing(spacing)
@@ -1284,15 +1302,29 @@ def team_split(
         cells = initial_split(area, len(starts), spacing)
     else:
         cells = _check_partition(area, initial, len(starts))
-    order = assign(cells, starts, spacing, c1, c2)
+    if pinned and initial is None:
+        raise PlanningError("pinned cells need the initial cells")
+    order = range(len(cells)) if pinned else assign(cells, starts, spacing, c1, c2)
     first = tuple(cells[k] for k in order)
     first_chi = _chis(first, starts, spacing, c1, c2)
     if not reopt or len(starts) == 1:
         return TeamSplit(first, first_chi, first, first_chi)
     deadline = None if time_budget_s is None else t0 + time_budget_s
-    objective = _Objective(starts, spacing, c1, c2, theta=min_altitude(area)[1])
-    final = _optimise(area, first, objective, k_samples, search, deadline)
+    objective = _Objective(
+        starts, spacing, c1, c2, min_altitude(area)[1], anchors(first) if pinned else None
+    )
+    final = _optimise(area, first, objective, k_samples, search, deadline, reassign=not pinned)
     return TeamSplit(final, _chis(final, starts, spacing, c1, c2), first, first_chi)
+
+
+def anchors(cells: Sequence[Polygon]) -> list[Point]:
+    """A point deep inside each cell (its pole of inaccessibility, to 1 % of its size): what a
+    pinned cell keeps wherever its re-cuts move its edges."""
+    out = []
+    for c in cells:
+        minx, miny, maxx, maxy = c.bounds
+        out.append(polylabel(c, 0.01 * min(maxx - minx, maxy - miny)))
+    return out
 
 
 def _optimise(
@@ -1443,8 +1475,9 @@ class _RouteModel(_Objective):
         ends: Sequence[tuple[float, float] | None],
         spacing: float,
         theta: float,
+        anchors: Sequence[Point] | None = None,
     ) -> None:
-        super().__init__(starts, spacing, 1.0, 0.0, theta)
+        super().__init__(starts, spacing, 1.0, 0.0, theta, anchors)
         n = len(self.starts)
         self.spacing = spacing
         self.theta = theta
@@ -2000,14 +2033,16 @@ def _model(
     spacing: float,
     cells: Sequence[Polygon],
     routes: Sequence[Route],
+    pins: Sequence[Point] | None = None,
 ) -> _RouteModel:
-    """The route model fitted to these cells' routes."""
+    """The route model fitted to these cells' routes (`pins`: the cells' anchors, if pinned)."""
     _, theta = min_altitude(_union(cells))
     model = _RouteModel(
         [(s[0], s[1]) for s in starts],
         [None if e is None else (e[0], e[1]) for e in ends],
         spacing,
         theta,
+        pins,
     )
     for i in range(len(cells)):
         model.calibrate(i, cells[i], routes[i])
@@ -2037,13 +2072,15 @@ def plan_team(
     k_samples: int = 100,
     time_budget_s: float | None = None,
     initial: Sequence[Polygon] | None = None,
+    pinned: bool = False,
 ) -> TeamPlan:
     """Split `area` among the vehicles launched at `starts` and plan each vehicle's route.
 
-    The initial split (`initial_split`, or `initial`) is always planned, for the `initial`
-    figures. With `reopt` the χ-optimised split (`team_split`) is planned too, the better of the
-    two is refined with real routes (`refine_by_routes`), and the best split planned is returned;
-    without, the initial split is flown as it is (`--no-reopt`). Vehicle i launches from
+    The initial split (`initial_split`, or `initial`: `team_split`, as is `pinned`) is always
+    planned, for the `initial` figures. With `reopt` the χ-optimised split (`team_split`) is
+    planned too, the better of the two is refined with real routes (`refine_by_routes`, the
+    pinned cells keeping their anchors), and the best split planned is returned; without,
+    the initial split is flown as it is (`--no-reopt`). Vehicle i launches from
     `starts[i]` (and ends at `ends[i]` if given); `time_budget_s` (None: no limit) bounds the
     whole call, at the cost of machine-dependent results.
     """
@@ -2065,6 +2102,7 @@ def plan_team(
         reopt=reopt,
         time_budget_s=None if time_budget_s is None else 0.4 * time_budget_s,
         initial=initial,
+        pinned=pinned,
     )
     t_split = time.perf_counter() - t0
     with _workers() as pool:
@@ -2089,7 +2127,8 @@ def plan_team(
                     others = [(cells, routes)]
                     cells, routes = split.cells, tuple(found)  # type: ignore[arg-type]
             # The route model is fitted to the better split's routes, and refines that split.
-            model = _model(starts, ends_, options.spacing, cells, routes)
+            pins = anchors(split.initial_cells) if pinned else None
+            model = _model(starts, ends_, options.spacing, cells, routes, pins)
             deadline = None if time_budget_s is None else t0 + time_budget_s
             cells, routes = _refine(
                 _prepare(area),

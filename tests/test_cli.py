@@ -227,3 +227,26 @@ def test_every_subcommand_help_has_examples_that_parse():
         for ln in examples:
             args = ap.parse_args(shlex.split(ln)[1:])  # argparse exits on a bad example
             assert args.command == name
+
+
+def test_drawn_team_cells_set_the_team_size(tmp_path):
+    examples = DATA.parents[1] / "examples"
+    field, cells = examples / "riverina-team.geojson", examples / "riverina-cells.geojson"
+    out = tmp_path / "out"
+    r = run("plan", field, cells, "-o", out, "--no-reopt", "--no-preview", "--json")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    assert [v["id"] for v in info["vehicles"]] == [1, 2, 3]
+    assert info["initial_split"].startswith("3 cells drawn in the field file")
+    # --no-reopt flies the drawn split: the routes are the initial split's
+    assert info["split"] == info["initial"]
+    r = run("inspect", field, cells)
+    assert r.returncode == 0, r.stderr
+    assert "team cell 'west paddock': " in r.stdout and ", for vehicle 1" in r.stdout
+    shown = json.loads(run("inspect", field, cells, "--json").stdout)["cells"]
+    assert [c["vehicle"] for c in shown] == [1, 2, 3]
+    assert abs(sum(c["area_ha"] for c in shown) - 617.3) < 0.5
+    bad = tmp_path / "bad"
+    r = run("plan", field, cells, "-o", bad, "--vehicles", "2")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert "draws 3 team cells for 2 vehicles" in r.stderr and not bad.exists()

@@ -9,6 +9,10 @@
     what perfect balance of the initial split's total work would give (1 - mean / longest): the
     initial split is area-balanced, the thesis's were drawn by hand. The range against the
     longest mission, before and after, is printed beside the thesis's own (its Tables 5.1-5.2).
+(1b) Drawn split: the same vehicles and fields, starting from a split drawn without regard to
+    the launch points, as the thesis's hand-drawn ones were: the area-balanced strips in sweep
+    order, pinned to the vehicles in corner order (SW, SE, NE, NW; `pinned`, as a drawn cell's
+    `vehicle` property does). Re-optimised (pinned) against flown as drawn; same two reductions.
 (2) Balance: N = 2..5 vehicles all launched from the south-west bounding-box corner offset 100 m:
     longest / mean mission length (bar: <= 1.10 on every field and N).
 (3) Speed: 4 vehicles (corners) on farm-150ha-u-two-holes, whole `plan_team` call (bar: <= 10 s).
@@ -31,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 
 from geo.read import load  # noqa: E402
 from planner.plan import PlanOptions  # noqa: E402
-from planner.team import plan_team  # noqa: E402
+from planner.team import initial_split, plan_team  # noqa: E402
 
 DEFAULT_FIELDS = ROOT.parent / "shared" / "bench" / "fields"
 OFFSET = 100.0
@@ -58,17 +62,20 @@ def lengths(tp) -> list[float]:
     return [r.total_length for r in tp.routes]
 
 
-def thesis_like(path: Path) -> dict:
-    """Experiment (1) on one field."""
+def thesis_like(path: Path, drawn: bool = False) -> dict:
+    """Experiment (1) on one field; (1b) if `drawn`."""
     job = load([path])
     field, props = job.fields[0], job.field_properties[0]
     opts = PlanOptions(props["lane_spacing_m"], props["turn_radius_m"])
     starts = corners(field.bounds)
+    kw: dict = {"nofly": job.nofly}
+    if drawn:
+        kw |= {"initial": initial_split(field, len(starts), opts.spacing), "pinned": True}
     t0 = time.perf_counter()
-    base = plan_team(field, starts, opts, nofly=job.nofly, reopt=False)
+    base = plan_team(field, starts, opts, reopt=False, **kw)
     t_base = time.perf_counter() - t0
     t0 = time.perf_counter()
-    opt = plan_team(field, starts, opts, nofly=job.nofly)
+    opt = plan_team(field, starts, opts, **kw)
     t_opt = time.perf_counter() - t0
     lb, lo = lengths(base), lengths(opt)
     rb, ro = max(lb) - min(lb), max(lo) - min(lo)
@@ -114,13 +121,53 @@ def balance(path: Path, n: int) -> dict:
     }
 
 
+def corners_experiment(paths: list[Path], drawn: bool) -> list[dict]:
+    """Experiment (1), or (1b) if `drawn`: its table and mean reductions; the rows."""
+    print(
+        f"{'field':30} {'mk0 m':>8} {'mk m':>8} {'gain':>6} {'even':>6} "
+        f"{'rng0 m':>7} {'rng m':>7} {'gain':>6} {'maxχ0':>8} {'maxχ':>8} "
+        f"{'rngχ0':>7} {'rngχ':>6} {'bal':>5} {'t s':>5}"
+    )
+    rows = []
+    for p in paths:
+        r = thesis_like(p, drawn)
+        rows.append(r)
+        print(
+            f"{r['field']:30} {r['base_makespan_m']:8.0f} {r['opt_makespan_m']:8.0f} "
+            f"{100 * r['makespan_gain']:5.1f}% {100 * r['even_gain']:5.1f}% "
+            f"{r['base_range_m']:7.0f} {r['opt_range_m']:7.0f} "
+            f"{100 * r['range_gain']:5.1f}% {r['base_max_chi']:8.0f} {r['opt_max_chi']:8.0f} "
+            f"{r['base_range_chi']:7.0f} {r['opt_range_chi']:6.0f} {r['opt_balance']:5.3f} "
+            f"{r['opt_s']:5.1f}",
+            flush=True,
+        )
+    gain = statistics.mean(r["makespan_gain"] for r in rows)
+    rgain = statistics.mean(r["range_gain"] for r in rows)
+    even = statistics.mean(r["even_gain"] for r in rows)
+    print(f"mean longest-mission reduction: {100 * gain:.1f} % (bar >= 28 %)")
+    print(f"  (balancing the initial split's work perfectly would give {100 * even:.1f} %)")
+    print(f"mean range reduction:           {100 * rgain:.1f} % (bar >= 84 %)")
+    # the same ranges against the longest mission, beside the thesis's (Tables 5.1 and 5.2,
+    # tour lengths, old -> new): its hand-drawn initial splits started far less even
+    ends = statistics.mean(r["opt_range_m"] / r["opt_makespan_m"] for r in rows)
+    starts = statistics.mean(r["base_range_m"] / r["base_makespan_m"] for r in rows)
+    thesis_ends = statistics.mean(rng / mk for rng, mk in THESIS_NEW)
+    thesis_starts = statistics.mean(rng / mk for rng, mk in THESIS_OLD)
+    print(
+        f"range / longest mission, mean:  {starts:.3f} -> {ends:.3f} "
+        f"(the thesis's: {thesis_starts:.3f} -> {thesis_ends:.3f})"
+    )
+    print(f"initial split == reopt=False:   {all(r['initial_matches_no_reopt'] for r in rows)}")
+    return rows
+
+
 def main() -> int:
-    """Run the three experiments and print their tables and the bars."""
+    """Run the experiments and print their tables and the bars."""
     ap = argparse.ArgumentParser()
     ap.add_argument("fields", nargs="?", default=str(DEFAULT_FIELDS))
     ap.add_argument("--json", help="also write the rows to this file")
     ap.add_argument("--only", default="", help="only fields whose name contains this")
-    ap.add_argument("--skip", default="", help="experiments to skip, e.g. 2 or 12")
+    ap.add_argument("--skip", default="", help="experiments to skip, e.g. 2 or 1b2 (b: 1b)")
     args = ap.parse_args()
     paths = [
         p
@@ -130,47 +177,17 @@ def main() -> int:
     out: dict = {}
     if "1" not in args.skip:
         print("(1) thesis-like: 4 vehicles at the corners, reopt against reopt=False")
-        print(
-            f"{'field':30} {'mk0 m':>8} {'mk m':>8} {'gain':>6} {'even':>6} "
-            f"{'rng0 m':>7} {'rng m':>7} {'gain':>6} {'maxχ0':>8} {'maxχ':>8} "
-            f"{'rngχ0':>7} {'rngχ':>6} {'bal':>5} {'t s':>5}"
-        )
-        rows = []
-        for p in paths:
-            r = thesis_like(p)
-            rows.append(r)
-            print(
-                f"{r['field']:30} {r['base_makespan_m']:8.0f} {r['opt_makespan_m']:8.0f} "
-                f"{100 * r['makespan_gain']:5.1f}% {100 * r['even_gain']:5.1f}% "
-                f"{r['base_range_m']:7.0f} {r['opt_range_m']:7.0f} "
-                f"{100 * r['range_gain']:5.1f}% {r['base_max_chi']:8.0f} {r['opt_max_chi']:8.0f} "
-                f"{r['base_range_chi']:7.0f} {r['opt_range_chi']:6.0f} {r['opt_balance']:5.3f} "
-                f"{r['opt_s']:5.1f}",
-                flush=True,
-            )
-        gain = statistics.mean(r["makespan_gain"] for r in rows)
-        rgain = statistics.mean(r["range_gain"] for r in rows)
-        even = statistics.mean(r["even_gain"] for r in rows)
-        print(f"mean longest-mission reduction: {100 * gain:.1f} % (bar >= 28 %)")
-        print(f"  (balancing the initial split's work perfectly would give {100 * even:.1f} %)")
-        print(f"mean range reduction:           {100 * rgain:.1f} % (bar >= 84 %)")
-        # the same ranges against the longest mission, beside the thesis's (Tables 5.1 and 5.2,
-        # tour lengths, old -> new): its hand-drawn initial splits started far less even
-        ends = statistics.mean(r["opt_range_m"] / r["opt_makespan_m"] for r in rows)
-        starts = statistics.mean(r["base_range_m"] / r["base_makespan_m"] for r in rows)
-        thesis_ends = statistics.mean(rng / mk for rng, mk in THESIS_NEW)
-        thesis_starts = statistics.mean(rng / mk for rng, mk in THESIS_OLD)
-        print(
-            f"range / longest mission, mean:  {starts:.3f} -> {ends:.3f} "
-            f"(the thesis's: {thesis_starts:.3f} -> {thesis_ends:.3f})"
-        )
-        print(f"initial split == reopt=False:   {all(r['initial_matches_no_reopt'] for r in rows)}")
+        rows = corners_experiment(paths, drawn=False)
         out["thesis_like"] = rows
         speed = [r for r in rows if r["field"] == SPEED_FIELD]
         if speed:
             t = speed[0]["opt_s"]
             print(f"(3) speed, 4 vehicles on {SPEED_FIELD}: {t:.1f} s (bar <= 10 s)")
             out["speed_s"] = t
+    if "b" not in args.skip:
+        print()
+        print("(1b) drawn split: the strips pinned to the corners' vehicles in sweep order")
+        out["drawn"] = corners_experiment(paths, drawn=True)
     if "2" not in args.skip:
         print()
         print("(2) balance (longest / mean), all vehicles from the SW corner")

@@ -2,6 +2,7 @@ import json
 from pathlib import Path
 
 import pytest
+import shapely
 
 from geo.errors import InputError
 from geo.read import load, read_job
@@ -225,3 +226,123 @@ def test_invalid_json_kml_wkt(tmp_path):
         read_job([write(tmp_path, "a.wkt", "POLYGON ((7 45, 8")])
     with pytest.raises(InputError, match="not a QGroundControl plan"):
         read_job([write(tmp_path, "a.plan", {"fileType": "Other"})])
+
+
+# --- drawn team cells ----------------------------------------------------------------------
+
+# Strips drawn past the field's edges (the 0.01° SQUARE), meeting at lon 7.005.
+WEST = [[6.99, 44.99], [7.005, 44.99], [7.005, 45.02], [6.99, 45.02], [6.99, 44.99]]
+EAST = [[7.005, 44.99], [7.02, 44.99], [7.02, 45.02], [7.005, 45.02], [7.005, 44.99]]
+
+
+def strip(lon0, lon1):
+    return [[lon0, 44.99], [lon1, 44.99], [lon1, 45.02], [lon0, 45.02], [lon0, 44.99]]
+
+
+def test_drawn_team_cells_are_clipped_to_the_field(tmp_path):
+    path = write(
+        tmp_path,
+        "cells.geojson",
+        fc(
+            feature([SQUARE, HOLE], name="field"),
+            feature([WEST], role="cell", name="W", vehicle=2),
+            feature([EAST], role="cell", name="E", vehicle="1"),
+        ),
+    )
+    job = load([path])
+    field = job.fields[0]
+    assert job.cell_names == ("W", "E") and job.cell_vehicles == (2, 1)
+    assert abs(sum(c.area for c in job.cells) - field.area) < 1e-6 * field.area
+    assert shapely.union_all(job.cells).symmetric_difference(field).area < 1e-6 * field.area
+    # the hole (it straddles lon 7.005) stays out of both cells, and each cell is west or east
+    west, east = job.cells
+    assert west.centroid.x < 0.0 < east.centroid.x
+    assert all(c.exterior.is_ccw for c in job.cells)
+    # without vehicle properties the cells are not tied to vehicles
+    plain = fc(feature([SQUARE]), feature([WEST], role="cell"), feature([EAST], role="cell"))
+    assert load([write(tmp_path, "plain.geojson", plain)]).cell_vehicles == ()
+
+
+def test_drawn_team_cells_from_kml(tmp_path):
+    def mark(name, ring, vehicle):
+        coords = " ".join(f"{x},{y}" for x, y in ring)
+        return (
+            f"<Placemark><name>{name}</name><ExtendedData>"
+            f'<Data name="vehicle"><value>{vehicle}</value></Data></ExtendedData>'
+            "<Polygon><outerBoundaryIs><LinearRing><coordinates>"
+            f"{coords}</coordinates></LinearRing></outerBoundaryIs></Polygon></Placemark>"
+        )
+
+    kml = (
+        '<kml xmlns="http://www.opengis.net/kml/2.2"><Document>'
+        + mark("Field", SQUARE, 1)
+        + mark("Cell west", WEST, 1)
+        + mark("Cell east", EAST, 2)
+        + "</Document></kml>"
+    )
+    job = load([write(tmp_path, "a.kml", kml)])
+    assert len(job.fields) == 1 and job.cell_names == ("Cell west", "Cell east")
+    assert job.cell_vehicles == (1, 2)
+
+
+BAD_CELLS = {
+    "outside": ([strip(7.05, 7.06), EAST], "does not overlap the field"),
+    # a U drawn round the south of the field: its two arms reach into it apart
+    "two pieces": (
+        [
+            [
+                [6.99, 44.99],
+                [7.02, 44.99],
+                [7.02, 45.02],
+                [7.008, 45.02],
+                [7.008, 44.995],
+                [7.002, 44.995],
+                [7.002, 45.02],
+                [6.99, 45.02],
+                [6.99, 44.99],
+            ],
+            strip(7.002, 7.008),
+        ],
+        "covers 2 separate parts of the field",
+    ),
+    "overlap": ([strip(6.99, 7.006), EAST], "overlaps"),
+    "gap": ([strip(6.99, 7.004), EAST], "in no cell, e.g. near lat 45.00"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CELLS), ids=str)
+def test_drawn_team_cells_that_do_not_split_the_field_are_named(tmp_path, case):
+    rings, message = BAD_CELLS[case]
+    cells = [feature([r], role="cell", name=f"c{k}") for k, r in enumerate(rings)]
+    path = write(tmp_path, "bad.geojson", fc(feature([SQUARE]), *cells))
+    with pytest.raises(InputError) as err:
+        load([path])
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("vehicles", "message"),
+    [
+        ((1, None), "has no 'vehicle' property while other cells have one"),
+        ((1, 3), "vehicle 3 is not one of 1..2"),
+        ((1, "two"), "vehicle 'two' is not a whole number"),
+        ((1, 1.5), "vehicle '1.5' is not a whole number"),
+        ((2, 2), "vehicle 2 is given to two cells"),
+    ],
+)
+def test_drawn_team_cells_name_their_vehicles_right(tmp_path, vehicles, message):
+    a, b = vehicles
+    cells = [
+        feature([WEST], role="cell", **({} if a is None else {"vehicle": a})),
+        feature([EAST], role="cell", **({} if b is None else {"vehicle": b})),
+    ]
+    path = write(tmp_path, "bad.geojson", fc(feature([SQUARE]), *cells))
+    with pytest.raises(InputError, match=message):
+        load([path])
+
+
+def test_drawn_team_cells_need_one_field(tmp_path):
+    other = [[[x + 0.02, y] for x, y in SQUARE]]
+    doc = fc(feature([SQUARE]), feature(other), feature([WEST], role="cell"))
+    with pytest.raises(InputError, match="team cells split one field; this job has 2"):
+        load([write(tmp_path, "two.geojson", doc)])

@@ -7,9 +7,11 @@ from pathlib import Path
 
 import pytest
 from pymavlink import mavwp
+from shapely.geometry import Point
 
 from geo.read import load
 from missions.check import check_missions, violations
+from missions.errors import MissionError
 from missions.formats import read_plan_items
 from missions.item import DO_LAND_START, NAV_LAND, NAV_TAKEOFF, NAV_WAYPOINT
 from missions.run import plan_job, write_outputs
@@ -147,3 +149,34 @@ def test_a_team_stacked_by_altitude_flies_each_vehicle_at_its_own(tmp_path):
     assert MissionSettings().raised(0.0) == MissionSettings()
     with pytest.raises(ValueError, match="altitude raise"):
         MissionSettings().raised(-1.0)
+
+
+def test_drawn_team_cells_are_flown_by_the_vehicles_they_name(tmp_path):
+    # The example's three paddocks, west to east, given to vehicles 3, 2, 1 and flown as drawn.
+    examples = DATA.parents[1] / "examples"
+    doc = json.loads((examples / "riverina-cells.geojson").read_text())
+    for f in doc["features"]:
+        f["properties"]["vehicle"] = 4 - f["properties"]["vehicle"]
+    cells = tmp_path / "cells.geojson"
+    cells.write_text(json.dumps(doc))
+    job = load([examples / "riverina-team.geojson", cells])
+    assert job.cell_vehicles == (3, 2, 1)
+    props = job.field_properties[0]
+    settings = MissionSettings(trigger_distance_m=30.0)
+    options = PlanOptions(
+        props["lane_spacing_m"], props["turn_radius_m"], min_lane_length=settings.switch_distance_m
+    )
+    plan = plan_job(job, options, settings, vehicles=3, reopt=False)
+    info = write_outputs(plan, tmp_path / "drawn", preview=False)
+    assert violations(plan.check) == [] and plan.check["coverage_fraction"] >= 0.995
+    assert info["initial_split"] == "3 cells drawn in the field file, each for the vehicle it names"
+    for v in (1, 2, 3):
+        drawn = job.cells[job.cell_vehicles.index(v)]
+        flown = plan.cover.cells[v - 1]
+        assert flown.symmetric_difference(drawn).area < 1e-4 * drawn.area
+        # and vehicle v's transects lie in its own paddock
+        for t in plan.vehicles[v - 1].route.transects:
+            mid = ((t.entry[0] + t.exit[0]) / 2, (t.entry[1] + t.exit[1]) / 2)
+            assert drawn.buffer(1.0).contains(Point(mid))
+    with pytest.raises(MissionError, match="draws 3 team cells for 2 vehicles"):
+        plan_job(job, options, settings, vehicles=2)

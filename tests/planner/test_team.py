@@ -32,6 +32,7 @@ from planner.team import (
     _Routes,
     _settle,
     _Team,
+    anchors,
     assign,
     assign_matrix,
     cell_options,
@@ -547,3 +548,39 @@ def test_team_cells_are_planned_without_bridges():
     cell = cell_options(opts)
     assert cell.lane_rules.bridge == 0.0 and not cell.bridge
     assert cell.lane_rules.min_gap == opts.lane_rules.min_gap and cell.spacing == opts.spacing
+
+
+def test_pinned_cells_keep_their_vehicles() -> None:
+    # Vehicle 0 launches east of the field, vehicle 1 west: left to itself the assignment gives
+    # vehicle 0 the east cell; pinned, vehicle 0 keeps the west cell it was drawn, re-optimised
+    # or not, and the re-optimisation moves the cut without swapping the cells.
+    field, left, right = box(0, 0, 400, 100), box(0, 0, 200, 100), box(200, 0, 400, 100)
+    starts = [(500.0, 50.0), (-300.0, 50.0)]
+    free = team_split(field, starts, 20.0, initial=[left, right], reopt=False)
+    assert free.initial_cells[0].centroid.x > 200.0
+    kept = team_split(field, starts, 20.0, initial=[left, right], reopt=False, pinned=True)
+    assert kept.cells[0].equals(left) and kept.cells[1].equals(right)
+    moved = team_split(field, starts, 20.0, initial=[left, right], pinned=True, k_samples=30)
+    assert moved.initial_cells[0].equals(left)
+    assert_partition(field, moved.cells, 2)
+    assert moved.cells[0].centroid.x < moved.cells[1].centroid.x
+    assert all(c.intersects(a) for c, a in zip(moved.cells, anchors([left, right]), strict=True))
+    assert max(moved.chi) < max(kept.chi) - 1.0
+    with pytest.raises(PlanningError, match="pinned cells need the initial cells"):
+        team_split(field, starts, 20.0, pinned=True)
+
+
+def test_pinned_cells_keep_their_anchors_through_the_route_steps() -> None:
+    # Three strips, each pinned to the vehicle launched farthest from it: re-optimised with
+    # real routes, every vehicle's cell still holds its strip's anchor.
+    field = orient(box(0, 0, 600, 240).difference(box(260, 90, 340, 150)), 1.0)
+    strips = [
+        orient(box(x0, 0, x1, 240).intersection(field), 1.0)
+        for x0, x1 in ((0, 200), (200, 400), (400, 600))
+    ]
+    starts = [(700.0, 120.0, math.pi), (300.0, -100.0, 0.5 * math.pi), (-100.0, 120.0, 0.0)]
+    opts = PlanOptions(30.0, 25.0)
+    tp = plan_team(field, starts, opts, initial=strips, pinned=True, k_samples=K_PLAN)
+    assert_partition(field, tp.cells, 3)
+    assert all(c.intersects(a) for c, a in zip(tp.cells, anchors(strips), strict=True))
+    assert tp.makespan_m <= tp.initial["makespan_m"] + 1e-6
