@@ -452,34 +452,74 @@ def build_sorties(
     launch: Pose,
     nofly: NoFly = None,
 ) -> list[tuple[MissionItem, ...]]:
-    """The route as consecutive missions of at most settings.max_items items each.
+    """The route as consecutive missions of at most settings.max_items items each, each flying
+    at most settings.sortie_reach_m (`sortie_length`) if the settings give an endurance.
 
     Each sortie takes off, flies as many consecutive transects as fit, and lands; the next one
     resumes at the following transect, so no lane is imaged twice. Arguments as build_mission.
     """
     b = _Builder(route, settings, launch, nofly)
-    cap = settings.max_items
+    cap, reach = settings.max_items, settings.sortie_reach_m
     min_tail = 1 if settings.end == "rtl" else LANDING_ITEMS
     sorties: list[tuple[MissionItem, ...]] = []
     i = 0
     while i < b.n:
-        done = len(b.head(i))  # items of the sortie so far, without transect j's end and the tail
+        body = b.head(i)  # the sortie so far, without transect j's end and the tail
+        walked = _walk(0.0, b.launch[:2], body)  # (its path length, where it ends)
         best: int | None = None
         for j in range(i, b.n):
             if j > i:
-                done += len(b.turn_entries(j))
-            closing = len(b.transect(j, j == i, True))
-            if done + closing + min_tail > cap:
+                turn = b.turn_entries(j)
+                body += turn
+                walked = _walk(*walked, turn)
+            closing = b.transect(j, j == i, True)
+            if len(body) + len(closing) + min_tail > cap:
                 break
-            if done + closing + len(b.tail(j)) <= cap:
+            upto = _walk(*walked, closing)
+            if reach is not None and upto[0] > reach:
+                break  # flying on only adds to it
+            tail = b.tail(j)
+            fits = reach is None or _finish(*upto, tail, b.launch) <= reach
+            if len(body) + len(closing) + len(tail) <= cap and fits:
                 best = j
-            done += len(b.transect(j, j == i, False))
+            more = b.transect(j, j == i, False)
+            body += more
+            walked = _walk(*walked, more)
         if best is None:
-            need = len(b.sortie(i, i))
+            alone = b.sortie(i, i)
+            if len(alone) > cap:
+                raise MissionError(
+                    f"max_items = {cap} is too small: transect {i} alone needs {len(alone)} "
+                    "items with its takeoff and landing"
+                )
+            need = sortie_length(alone, b.launch) / settings.airspeed_ms
             raise MissionError(
-                f"max_items = {cap} is too small: transect {i} alone needs {need} items "
-                "with its takeoff and landing"
+                f"the endurance ({settings.endurance_s / 60:.1f} min) is too short: transect "
+                f"{i} alone needs {need / 60:.1f} min of flight with its takeoff and landing"
             )
         sorties.append(_items(b.sortie(i, best), frame))
         i = best + 1
     return sorties
+
+
+def sortie_length(entries: Sequence[_Entry], launch: Pose) -> float:
+    """Path a sortie flies: from the launch point through its positional items, and back to
+    the launch point after a return to launch (the loiter of a landing orbit not counted)."""
+    return _finish(0.0, launch[:2], entries, launch)
+
+
+def _walk(length: float, at: Point, entries: Sequence[_Entry]) -> tuple[float, Point]:
+    """(length, end) of a path of that length ending at `at`, on through the entries."""
+    for e in entries:
+        if e.xy is not None:
+            length += math.hypot(e.xy[0] - at[0], e.xy[1] - at[1])
+            at = e.xy
+    return length, at
+
+
+def _finish(length: float, at: Point, tail: Sequence[_Entry], launch: Pose) -> float:
+    """Length of the whole sortie, from a path so far and its tail (see `sortie_length`)."""
+    length, at = _walk(length, at, tail)
+    if tail and tail[-1].command == NAV_RETURN_TO_LAUNCH:
+        length += math.hypot(launch[0] - at[0], launch[1] - at[1])
+    return length

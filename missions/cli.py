@@ -153,8 +153,9 @@ def _latlon(text: str, what: str, heading: bool) -> tuple[float, float, float | 
 
 def _settings_from(
     args: argparse.Namespace, job: LocalJob
-) -> tuple[PlanOptions, MissionSettings, float | None, dict]:
-    """Plan options, mission settings, endurance (s) and where each value came from.
+) -> tuple[PlanOptions, MissionSettings, dict]:
+    """Plan options, mission settings (the endurance too, if any) and where each value came
+    from.
 
     Each value is taken from the first of: its flag, the --vehicle/--camera profile, the
     field's properties, the default; `used` records the value and its source.
@@ -254,6 +255,7 @@ def _settings_from(
         photos_in_turns=args.photos_in_turns,
         max_items=args.max_items,
         landing=landing,
+        endurance_s=None if endurance is None else endurance * 60.0,
     )
     options = PlanOptions(
         spacing=float(spacing),
@@ -265,13 +267,13 @@ def _settings_from(
         min_lane_length=settings.switch_distance_m,
         bridge=not args.no_bridge,
     )
-    return options, settings, None if endurance is None else endurance * 60.0, used
+    return options, settings, used
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plan missions for the job and write them to the output directory."""
     job = load(args.files)
-    options, settings, endurance_s, used = _settings_from(args, job)
+    options, settings, used = _settings_from(args, job)
     # drawn team cells say how many vehicles, unless --vehicles does
     vehicles = args.vehicles or len(job.cells) or 1
     if vehicles > 1:
@@ -293,7 +295,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 settings,
                 launches,
                 vehicles=vehicles,
-                endurance_s=endurance_s,
                 reopt=not args.no_reopt,
                 altitude_step_m=args.altitude_step,
             )
@@ -476,6 +477,10 @@ def _print_summary(info: dict, out: str) -> None:
     )
     print()
     print(_table(info))
+    for v in info["vehicles"]:
+        if len(v["sorties"]) > 1:
+            times = ", ".join(f"{s['flight_time_s'] / 60:.1f}" for s in v["sorties"])
+            print(f"vehicle {v['id']}: {len(v['sorties'])} sorties of {times} min")
     if "makespan_m" in info:
         fin, ini = info["split"], info["initial"]
         print(
@@ -636,7 +641,7 @@ def build_parser() -> argparse.ArgumentParser:
         "plan",
         help="plan survey missions and write .plan, .waypoints, GeoJSON, KML and summary.json",
         description="Plan minimum-turn coverage of the fields and write one PX4 fixed-wing "
-        "mission per vehicle (split into sorties when over --max-items).",
+        "mission per vehicle (split into sorties when over --max-items or --endurance).",
         epilog=_examples(
             "plan examples/farm-u-pond.geojson -o out",
             "plan field.geojson -o out --spacing 50 --turn-radius 45 --altitude 120",
@@ -700,7 +705,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--endurance",
         type=_positive,
         metavar="MIN",
-        help="flight time the vehicle has (minutes); missions that need more are refused",
+        help="flight time one sortie may take (minutes; the endurance less your reserve): "
+        "longer missions are split into sorties, each taking off and landing",
     )
     g.add_argument(
         "--turn-radius",

@@ -100,7 +100,6 @@ def plan_job(
     settings: MissionSettings,
     launches: Sequence[tuple[float, float, float | None]] = (),
     vehicles: int = 1,
-    endurance_s: float | None = None,
     reopt: bool = True,
     altitude_step_m: float = 0.0,
 ) -> JobPlan:
@@ -113,8 +112,9 @@ def plan_job(
     (`MissionSettings.raised`), so that no two cross at one altitude; lanes and photos stay
     those of the lowest (higher vehicles image wider, with more overlap).
 
-    With an endurance, a vehicle whose sorties need longer flights is refused with the
-    shortfall (MissionError).
+    Each vehicle's route is flown in sorties (`build_sorties`) within the settings' item limit
+    and endurance; a transect that cannot be flown alone within them is refused (MissionError,
+    naming the vehicle).
     """
     t0 = time.perf_counter()
     if job.cells and len(job.cells) != vehicles:
@@ -183,7 +183,10 @@ def plan_job(
     plans = []
     for k, ((launch, source), route, s) in enumerate(zip(resolved, routes, stacked, strict=True)):
         report("missions", k, len(routes))
-        sorties = build_sorties(route, job.frame, s, launch, nofly=list(job.nofly) or None)
+        try:
+            sorties = build_sorties(route, job.frame, s, launch, nofly=list(job.nofly) or None)
+        except MissionError as e:
+            raise MissionError(f"vehicle {k + 1}: {e}") from None
         plans.append(VehiclePlan(k + 1, launch, source, route, tuple(sorties), s.altitude_m))
     report("checks", 0, 1)
     check = check_missions(
@@ -206,21 +209,7 @@ def plan_job(
         tuple(cell_vehicles),
         team,
     )
-    if endurance_s is not None:
-        _check_endurance(plan, endurance_s)
     return plan
-
-
-def _check_endurance(plan: JobPlan, endurance_s: float) -> None:
-    """MissionError naming the vehicle, its longest sortie's flight time and the shortfall."""
-    for v, checked in zip(plan.vehicles, _per_vehicle(plan), strict=True):
-        longest = max(m["path_length_m"] for m in checked) / plan.settings.airspeed_ms
-        if longest > endurance_s:
-            raise MissionError(
-                f"vehicle {v.id} needs {longest / 60:.1f} min of flight but has "
-                f"{endurance_s / 60:.1f} min endurance (short by {(longest - endurance_s) / 60:.1f}"
-                " min): add vehicles (--vehicles), widen --spacing, or split the field"
-            )
 
 
 def summary(plan: JobPlan, used: dict | None = None) -> dict:
@@ -238,7 +227,12 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
                 "id": v.id,
                 "plan": files[0],
                 "sorties": [
-                    {"plan": f, "items": m["items"], "path_length_m": round(m["path_length_m"], 1)}
+                    {
+                        "plan": f,
+                        "items": m["items"],
+                        "path_length_m": round(m["path_length_m"], 1),
+                        "flight_time_s": round(m["path_length_m"] / settings.airspeed_ms, 1),
+                    }
                     for f, m in zip(files, checked, strict=True)
                 ],
                 "launch": {"source": v.launch_source},

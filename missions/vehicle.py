@@ -67,6 +67,9 @@ class MissionSettings:
     landing: Pose | None = None
     photos_in_turns: bool = False  # keep the camera on from the first transect to the last
     max_items: int = 500  # mission size PX4 boards are built with (1000 on some, SITL 10000)
+    # flight time of one sortie at airspeed_ms (the endurance less the operator's reserve);
+    # a longer mission is split into sorties. None: no limit
+    endurance_s: float | None = None
 
     def __post_init__(self) -> None:
         _positive("altitude_m", self.altitude_m)
@@ -111,6 +114,8 @@ class MissionSettings:
             or self.max_items < 1
         ):
             raise MissionError(f"max_items must be an integer >= 1, got {self.max_items!r}")
+        if self.endurance_s is not None:
+            _positive("endurance_s", self.endurance_s)
 
     def raised(self, metres: float) -> MissionSettings:
         """These settings with the survey, transit and takeoff altitudes `metres` higher (a
@@ -137,6 +142,11 @@ class MissionSettings:
     def clearance_altitude(self) -> float:
         """Altitude of the takeoff item."""
         return self.altitude_m if self.takeoff_altitude_m is None else self.takeoff_altitude_m
+
+    @property
+    def sortie_reach_m(self) -> float | None:
+        """The longest path one sortie may fly (endurance x airspeed), or None."""
+        return None if self.endurance_s is None else self.endurance_s * self.airspeed_ms
 
     @property
     def turn_step(self) -> float:

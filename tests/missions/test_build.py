@@ -521,3 +521,49 @@ def test_imaging_in_fillets() -> None:
     assert imaging_in_fillets(pts, [(10.0, 170.0)], R) == [0]
     assert imaging_in_fillets(pts, [(230.0, 300.0)], R) == [0]
     assert imaging_in_fillets(pts, [(250.0, 300.0)], R) == []
+
+
+def _flown(items, end: str = "land") -> float:
+    """Length a sortie flies from the launch point (and back to it after an RTL)."""
+    pts, _ = polyline(items)
+    xy = np.vstack([LAUNCH[:2], pts] + ([LAUNCH[:2]] if end == "rtl" else []))
+    return float(np.hypot(*np.diff(xy, axis=0).T).sum())
+
+
+@pytest.mark.parametrize("end", ["land", "rtl"])
+def test_sorties_split_within_the_endurance(end: str) -> None:
+    route = make_route(n=8)
+    whole = build_sorties(route, FRAME, settings(end=end), LAUNCH)
+    assert len(whole) == 1
+    # 70 % of the whole mission per sortie, at 15 m/s (a sortie's takeoff, transits and
+    # landing are half of it)
+    s = settings(end=end, endurance_s=0.7 * _flown(whole[0], end) / 15.0)
+    sorties = build_sorties(route, FRAME, s, LAUNCH)
+    assert len(sorties) >= 2
+    counts = []
+    done = []
+    for items in sorties:
+        cmds = [it.command for it in items]
+        assert cmds[0] == NAV_TAKEOFF and cmds.count(NAV_TAKEOFF) == 1
+        assert _flown(items, end) <= s.sortie_reach_m + 1e-3
+        pts, flags = polyline(items)
+        spans = imaging_spans(pts, flags, 25.0)
+        counts.append(len(spans))
+        done += [(point_at(pts, a), point_at(pts, b)) for a, b in spans]
+    # every transect imaged once, in order
+    assert len(done) == len(route.transects)
+    for (e, x), t in zip(done, route.transects, strict=True):
+        assert math.dist(e, t.entry) < 1e-3 and math.dist(x, t.exit) < 1e-3
+    # greedy: a sortie with the next transect too would fly too far
+    for k in range(len(sorties) - 1):
+        first = sum(counts[:k])
+        grown = Route(LAUNCH, route.transects[first : first + counts[k] + 1], (), 30.0, 30.0, R)
+        (items,) = build_sorties(grown, FRAME, settings(end=end), LAUNCH)
+        assert _flown(items, end) > s.sortie_reach_m
+
+
+def test_endurance_too_short_for_one_transect() -> None:
+    with pytest.raises(MissionError, match=r"the endurance \(1\.0 min\) is too short: transect 0"):
+        build_sorties(make_route(), FRAME, settings(endurance_s=60.0), LAUNCH)
+    with pytest.raises(MissionError, match="endurance_s must be a number > 0"):
+        settings(endurance_s=0.0)

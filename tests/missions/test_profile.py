@@ -90,9 +90,18 @@ def test_cli_reports_where_each_value_came_from(tmp_path):
     assert used["endurance_min"]["value"] == 90.0
 
 
-def test_endurance_shortfall_is_refused_and_nothing_written(tmp_path):
+def test_a_mission_longer_than_the_endurance_is_flown_in_sorties(tmp_path):
     out = tmp_path / "o"
-    r = run("plan", DATA / "farm-150ha-u-two-holes.geojson", "-o", out, "--endurance", "10")
-    assert r.returncode == 2
-    assert "min endurance (short by" in r.stderr and r.stderr.count("\n") == 1
-    assert not out.exists()
+    field = DATA / "farm-150ha-u-two-holes.geojson"
+    r = run("plan", field, "-o", out, "--endurance", "10", "--json", "--no-preview")
+    assert r.returncode == 0, r.stderr
+    (v,) = json.loads(r.stdout)["vehicles"]
+    assert len(v["sorties"]) >= 4
+    assert all(s["flight_time_s"] <= 600.0 for s in v["sorties"])
+    assert {s["plan"] for s in v["sorties"]} == {p.name for p in out.glob("*.plan")}
+    # a transect that does not fit alone is refused, naming the vehicle; nothing is written
+    bad = tmp_path / "bad"
+    r = run("plan", field, "-o", bad, "--endurance", "1")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert "vehicle 1: the endurance (1.0 min) is too short: transect 0 alone" in r.stderr
+    assert not bad.exists()
