@@ -146,9 +146,15 @@ def team_cells(
     sliver = CELL_SLIVER * field.area
     out: list[Polygon] = []
     for cell, where in zip(drawn, wheres, strict=True):
-        parts = [g for g in shapely.get_parts(cell.intersection(field)) if g.area > sliver]
+        inside = cell.intersection(field)
+        parts = [g for g in shapely.get_parts(inside) if g.area > sliver]
         parts = [g for g in parts if isinstance(g, Polygon)]
         if not parts:
+            if inside.area > 0.0:
+                raise InputError(
+                    f"{where}: covers only {inside.area:.0f} m² of the field, a sliver (draw "
+                    "it larger, or leave it out)"
+                )
             raise InputError(f"{where}: does not overlap the field")
         if len(parts) > 1:
             raise InputError(

@@ -307,6 +307,7 @@ BAD_CELLS = {
     ),
     "overlap": ([strip(6.99, 7.006), EAST], "overlaps"),
     "gap": ([strip(6.99, 7.004), EAST], "in no cell, e.g. near lat 45.00"),
+    "sliver": ([strip(6.99, 7.00000001), strip(7.00000001, 7.005), EAST], "a sliver"),
 }
 
 

@@ -15,6 +15,8 @@ from shapely.geometry import Polygon, box
 from shapely.geometry.polygon import orient
 from test_decompose import orthogonal_polygon, star_polygon
 
+from geo.errors import InputError
+from geo.validate import team_cells
 from planner import team
 from planner.coverage import coverage_fraction
 from planner.errors import PlanningError
@@ -160,6 +162,44 @@ def test_initial_split_partitions_random_star_fields(
     poly = star_polygon(seed, n, n_holes)
     cells = initial_split(poly, vehicles, 40.0)
     assert_partition(poly, cells, vehicles)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(5, 24),
+    n_holes=st.integers(0, 3),
+    cuts=st.lists(st.floats(-0.9, 0.9), min_size=1, max_size=5, unique=True),
+    angle=st.floats(0.0, math.pi),
+)
+def test_drawn_cells_partition_random_fields_or_are_refused(
+    seed: int, n: int, n_holes: int, cuts: list[float], angle: float
+) -> None:
+    # Strips drawn past the field across a random direction, cut at random places: either
+    # they come back clipped as a partition the team planner takes, or a strip falls in two
+    # pieces of the field (a non-convex field) and is refused by name.
+    poly = star_polygon(seed, n, n_holes)
+    c, s = math.cos(angle), math.sin(angle)
+    edges = [-2000.0, *sorted(1000.0 * x for x in cuts), 2000.0]
+    drawn = [
+        Polygon(
+            [(c * u - s * v, s * u + c * v) for u, v in [(a, -2e3), (b, -2e3), (b, 2e3), (a, 2e3)]]
+        )
+        for a, b in zip(edges[:-1], edges[1:], strict=True)
+    ]
+    drawn = [d for d in drawn if d.intersects(poly)]
+    wheres = [f"cell {k}" for k in range(len(drawn))]
+    try:
+        cells = team_cells(poly, drawn, wheres, lambda x, y: (x, y))
+    except InputError as e:
+        assert "separate parts of the field" in str(e) or "a sliver" in str(e), str(e)
+        return
+    assert_partition(poly, cells, len(drawn))
+    if len(cells) > 1:
+        split = team_split(
+            poly, [(0.0, 0.0)] * len(cells), 40.0, initial=cells, pinned=True, reopt=False
+        )
+        assert all(a.equals(b) for a, b in zip(split.cells, cells, strict=True))
 
 
 @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
