@@ -453,7 +453,8 @@ def build_sorties(
     nofly: NoFly = None,
 ) -> list[tuple[MissionItem, ...]]:
     """The route as consecutive missions of at most settings.max_items items each, each flying
-    at most settings.sortie_reach_m (`sortie_length`) if the settings give an endurance.
+    at most settings.sortie_reach_m (as `flown_length` measures it) if the settings give an
+    endurance.
 
     Each sortie takes off, flies as many consecutive transects as fit, and lands; the next one
     resumes at the following transect, so no lane is imaged twice. Arguments as build_mission.
@@ -492,7 +493,7 @@ def build_sorties(
                     f"max_items = {cap} is too small: transect {i} alone needs {len(alone)} "
                     "items with its takeoff and landing"
                 )
-            need = sortie_length(alone, b.launch) / settings.airspeed_ms
+            need = _finish(0.0, b.launch[:2], alone, b.launch) / settings.airspeed_ms
             raise MissionError(
                 f"the endurance ({settings.endurance_s / 60:.1f} min) is too short: transect "
                 f"{i} alone needs {need / 60:.1f} min of flight with its takeoff and landing"
@@ -500,12 +501,6 @@ def build_sorties(
         sorties.append(_items(b.sortie(i, best), frame))
         i = best + 1
     return sorties
-
-
-def sortie_length(entries: Sequence[_Entry], launch: Pose) -> float:
-    """Path a sortie flies: from the launch point through its positional items, and back to
-    the launch point after a return to launch (the loiter of a landing orbit not counted)."""
-    return _finish(0.0, launch[:2], entries, launch)
 
 
 def _walk(length: float, at: Point, entries: Sequence[_Entry]) -> tuple[float, Point]:
@@ -518,7 +513,8 @@ def _walk(length: float, at: Point, entries: Sequence[_Entry]) -> tuple[float, P
 
 
 def _finish(length: float, at: Point, tail: Sequence[_Entry], launch: Pose) -> float:
-    """Length of the whole sortie, from a path so far and its tail (see `sortie_length`)."""
+    """Length of the whole sortie, from a path so far and its tail: `flown_length` of its
+    items, made as the sortie grows."""
     length, at = _walk(length, at, tail)
     if tail and tail[-1].command == NAV_RETURN_TO_LAUNCH:
         length += math.hypot(launch[0] - at[0], launch[1] - at[1])

@@ -301,6 +301,16 @@ def imaging_in_fillets(
     return bad
 
 
+def flown_length(items: Sequence[MissionItem], frame: LocalFrame, launch: Pose) -> float:
+    """Path a mission flies: from the launch point through its positional items, and back to
+    the launch point after a return to launch (the loiter of a landing orbit not counted)."""
+    pts, _ = mission_polyline(items, frame)
+    xy = [np.asarray([launch[:2]], dtype=float), pts]
+    if items and items[-1].command == NAV_RETURN_TO_LAUNCH:
+        xy.append(np.asarray([launch[:2]], dtype=float))
+    return float(np.hypot(*np.diff(np.vstack(xy), axis=0).T).sum())
+
+
 def mission_polyline(
     items: Sequence[MissionItem], frame: LocalFrame
 ) -> tuple[np.ndarray, list[bool | None]]:

@@ -18,7 +18,7 @@ from missions.build import build_sorties, landing_pattern, takeoff_pose
 from missions.check import check_missions, photo_count
 from missions.errors import MissionError
 from missions.formats import plan_geojson, plan_kml, write_plan, write_waypoints
-from missions.geometry import imaging_spans, mission_polyline, span_polyline
+from missions.geometry import flown_length, imaging_spans, mission_polyline, span_polyline
 from missions.item import MissionItem
 from missions.preview import render_png
 from missions.vehicle import MissionSettings
@@ -144,13 +144,13 @@ def plan_job(
                 f"--vehicles {vehicles}: a team splits one field; this job has "
                 f"{len(job.fields)} (plan them one by one)"
             )
-        initial, source = None, "area-balanced strips"
+        initial, split_source = None, "area-balanced strips"
         if job.cells:
             # vehicle v's cell first for v = 1, 2, ..., if the file says which is whose
             initial = list(job.cells)
             if job.cell_vehicles:
                 initial = [job.cells[job.cell_vehicles.index(v)] for v in range(1, vehicles + 1)]
-            source = f"{len(job.cells)} cells drawn in the field file, " + (
+            split_source = f"{len(job.cells)} cells drawn in the field file, " + (
                 "each for the vehicle it names" if job.cell_vehicles else "assigned to vehicles"
             )
         split = plan_team(
@@ -177,7 +177,7 @@ def plan_job(
                 "range_m": split.range_m,
             },
             "initial": dict(split.initial),
-            "initial_split": source,
+            "initial_split": split_source,
             "altitude_step_m": altitude_step_m,
         }
     plans = []
@@ -220,6 +220,11 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
     vehicles = []
     for v, checked in zip(plan.vehicles, _per_vehicle(plan), strict=True):
         length = sum(m["path_length_m"] for m in checked)
+        # flight time from the launch point (and back to it after an RTL): what the endurance
+        # bounds per sortie
+        times = [
+            flown_length(s, plan.job.frame, v.launch) / settings.airspeed_ms for s in v.sorties
+        ]
         imaging = sum(m["imaging_length_m"] for m in checked)
         files = v.files(".plan")
         vehicles.append(
@@ -231,9 +236,9 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
                         "plan": f,
                         "items": m["items"],
                         "path_length_m": round(m["path_length_m"], 1),
-                        "flight_time_s": round(m["path_length_m"] / settings.airspeed_ms, 1),
+                        "flight_time_s": round(t, 1),
                     }
-                    for f, m in zip(files, checked, strict=True)
+                    for f, m, t in zip(files, checked, times, strict=True)
                 ],
                 "launch": {"source": v.launch_source},
                 "altitude_m": round(v.altitude_m, 2),
@@ -241,7 +246,7 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
                 "turns": max(0, len(v.route.transects) - 1),
                 "path_length_m": round(length, 1),
                 "imaging_length_m": round(imaging, 1),
-                "flight_time_s": round(length / settings.airspeed_ms, 1),
+                "flight_time_s": round(sum(times), 1),
                 "photos": sum(
                     photo_count(s, plan.job.frame, settings.switch_distance_m) for s in v.sorties
                 ),

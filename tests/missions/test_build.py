@@ -13,6 +13,7 @@ from missions.geometry import (
     circumscribed_vertices,
     fillet_tangents,
     fillet_violations,
+    flown_length,
     imaging_in_fillets,
     imaging_spans,
     mission_polyline,
@@ -523,11 +524,8 @@ def test_imaging_in_fillets() -> None:
     assert imaging_in_fillets(pts, [(250.0, 300.0)], R) == []
 
 
-def _flown(items, end: str = "land") -> float:
-    """Length a sortie flies from the launch point (and back to it after an RTL)."""
-    pts, _ = polyline(items)
-    xy = np.vstack([LAUNCH[:2], pts] + ([LAUNCH[:2]] if end == "rtl" else []))
-    return float(np.hypot(*np.diff(xy, axis=0).T).sum())
+def _flown(items) -> float:
+    return flown_length(items, FRAME, LAUNCH)
 
 
 @pytest.mark.parametrize("end", ["land", "rtl"])
@@ -537,7 +535,7 @@ def test_sorties_split_within_the_endurance(end: str) -> None:
     assert len(whole) == 1
     # 70 % of the whole mission per sortie, at 15 m/s (a sortie's takeoff, transits and
     # landing are half of it)
-    s = settings(end=end, endurance_s=0.7 * _flown(whole[0], end) / 15.0)
+    s = settings(end=end, endurance_s=0.7 * _flown(whole[0]) / 15.0)
     sorties = build_sorties(route, FRAME, s, LAUNCH)
     assert len(sorties) >= 2
     counts = []
@@ -545,7 +543,7 @@ def test_sorties_split_within_the_endurance(end: str) -> None:
     for items in sorties:
         cmds = [it.command for it in items]
         assert cmds[0] == NAV_TAKEOFF and cmds.count(NAV_TAKEOFF) == 1
-        assert _flown(items, end) <= s.sortie_reach_m + 1e-3
+        assert _flown(items) <= s.sortie_reach_m + 1e-3
         pts, flags = polyline(items)
         spans = imaging_spans(pts, flags, 25.0)
         counts.append(len(spans))
@@ -559,7 +557,7 @@ def test_sorties_split_within_the_endurance(end: str) -> None:
         first = sum(counts[:k])
         grown = Route(LAUNCH, route.transects[first : first + counts[k] + 1], (), 30.0, 30.0, R)
         (items,) = build_sorties(grown, FRAME, settings(end=end), LAUNCH)
-        assert _flown(items, end) > s.sortie_reach_m
+        assert _flown(items) > s.sortie_reach_m
 
 
 def test_endurance_too_short_for_one_transect() -> None:
