@@ -351,6 +351,10 @@ def write_outputs(
             cell_vehicles=list(plan.cell_vehicles),
         )
         (stage / "plan.geojson").write_text(json.dumps(plan_geojson(frame, **kw)))
+        if plan.team:
+            # the team's split as drawn cells (role cell, vehicle k): to edit and plan again
+            split = plan_geojson(frame, cells=plan.cover.cells, cell_vehicles=kw["cell_vehicles"])
+            (stage / "cells.geojson").write_text(json.dumps(split))
         (stage / "plan.kml").write_text(plan_kml(frame, **kw))
         (stage / "summary.json").write_text(json.dumps(info, indent=1) + "\n")
         if preview:

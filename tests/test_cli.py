@@ -250,3 +250,26 @@ def test_drawn_team_cells_set_the_team_size(tmp_path):
     r = run("plan", field, cells, "-o", bad, "--vehicles", "2")
     assert r.returncode == 2 and r.stderr.count("\n") == 1
     assert "draws 3 team cells for 2 vehicles" in r.stderr and not bad.exists()
+
+
+def test_a_team_plan_writes_its_split_to_edit_and_plan_again(tmp_path):
+    field = DATA / "farm-60ha-convex.geojson"
+    first, again = tmp_path / "first", tmp_path / "again"
+    r = run("plan", field, "-o", first, "--vehicles", "2", "--no-preview", "--json")
+    assert r.returncode == 0, r.stderr
+    a = json.loads(r.stdout)
+    cells = json.loads((first / "cells.geojson").read_text())["features"]
+    assert [(f["properties"]["role"], f["properties"]["vehicle"]) for f in cells] == [
+        ("cell", 1),
+        ("cell", 2),
+    ]
+    # given back as drawn cells and flown as drawn: the same missions
+    r = run("plan", field, first / "cells.geojson", "-o", again, "--no-reopt", "--json")
+    assert r.returncode == 0, r.stderr
+    b = json.loads(r.stdout)
+    assert b["initial_split"].startswith("2 cells drawn")
+    for u, v in zip(a["vehicles"], b["vehicles"], strict=True):
+        assert abs(u["path_length_m"] - v["path_length_m"]) < 1.0 and u["items"] == v["items"]
+    # a single vehicle's plan has no team split to write
+    r = run("plan", field, "-o", tmp_path / "one", "--no-preview")
+    assert r.returncode == 0 and not (tmp_path / "one" / "cells.geojson").exists()

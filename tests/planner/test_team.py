@@ -187,7 +187,7 @@ def test_drawn_cells_partition_random_fields_or_are_refused(
         )
         for a, b in zip(edges[:-1], edges[1:], strict=True)
     ]
-    drawn = [d for d in drawn if d.intersects(poly)]
+    drawn = [d for d in drawn if d.intersection(poly).area > 0.0]
     wheres = [f"cell {k}" for k in range(len(drawn))]
     try:
         cells = team_cells(poly, drawn, wheres, lambda x, y: (x, y))
