@@ -27,6 +27,7 @@ from planner.plan import Coverage, PlanOptions, plan_coverage
 from planner.progress import report
 from planner.route import Route
 from planner.team import cell_options, plan_team
+from planner.team_fields import plan_team_fields
 
 
 @dataclass(frozen=True)
@@ -107,8 +108,10 @@ def plan_job(
 
     A team (vehicles > 1) splits the field with planner.team, starting from the cells drawn in
     the field file (`job.cells`, one per vehicle, kept with their vehicles if the file names
-    them) or from area-balanced strips; reopt=False keeps that initial split. Vehicle k (from
-    1) flies `altitude_step_m` x (k - 1) above the settings' altitudes
+    them) or from area-balanced strips; reopt=False keeps that initial split. Several fields
+    are shared out in pieces (planner.team_fields; reopt=False: the first allotment).
+
+    Vehicle k (from 1) flies `altitude_step_m` x (k - 1) above the settings' altitudes
     (`MissionSettings.raised`), so that no two cross at one altitude; lanes and photos stay
     those of the lowest (higher vehicles image wider, with more overlap).
 
@@ -139,47 +142,9 @@ def plan_job(
         routes = [route]
         cell_vehicles = [1] * len(cover.cells)
     else:
-        if len(job.fields) != 1:
-            raise MissionError(
-                f"--vehicles {vehicles}: a team splits one field; this job has "
-                f"{len(job.fields)} (plan them one by one)"
-            )
-        initial, split_source = None, "area-balanced strips"
-        if job.cells:
-            # vehicle v's cell first for v = 1, 2, ..., if the file says which is whose
-            initial = list(job.cells)
-            if job.cell_vehicles:
-                initial = [job.cells[job.cell_vehicles.index(v)] for v in range(1, vehicles + 1)]
-            split_source = f"{len(job.cells)} cells drawn in the field file, " + (
-                "each for the vehicle it names" if job.cell_vehicles else "assigned to vehicles"
-            )
-        split = plan_team(
-            job.fields[0],
-            starts,
-            options,
-            nofly=job.nofly,
-            ends=ends,
-            reopt=reopt,
-            initial=initial,
-            pinned=bool(job.cell_vehicles),
-        )
-        routes = list(split.routes)
-        msa = sum(r.metrics.get("sum_min_altitude_m", 0.0) for r in routes)
-        cover = Coverage(split.cells, (), msa)
-        cell_vehicles = list(range(1, vehicles + 1))
-        team = {
-            "chi": list(split.chi),
-            "final": {
-                "max_chi": split.max_chi,
-                "range_chi": split.range_chi,
-                "makespan_m": split.makespan_m,
-                "balance": split.balance,
-                "range_m": split.range_m,
-            },
-            "initial": dict(split.initial),
-            "initial_split": split_source,
-            "altitude_step_m": altitude_step_m,
-        }
+        team_of = _fields_team if len(job.fields) > 1 else _field_team
+        routes, cover, cell_vehicles, team = team_of(job, options, starts, ends, reopt)
+        team["altitude_step_m"] = altitude_step_m
     plans = []
     for k, ((launch, source), route, s) in enumerate(zip(resolved, routes, stacked, strict=True)):
         report("missions", k, len(routes))
@@ -210,6 +175,75 @@ def plan_job(
         team,
     )
     return plan
+
+
+def _field_team(
+    job: LocalJob, options: PlanOptions, starts: list[Pose], ends: list, reopt: bool
+) -> tuple[list[Route], Coverage, list[int], dict]:
+    """One field split among the vehicles (planner.team): routes, cells, each cell's vehicle
+    and the team's figures."""
+    vehicles = len(starts)
+    initial, split_source = None, "area-balanced strips"
+    if job.cells:
+        # vehicle v's cell first for v = 1, 2, ..., if the file says which is whose
+        initial = list(job.cells)
+        if job.cell_vehicles:
+            initial = [job.cells[job.cell_vehicles.index(v)] for v in range(1, vehicles + 1)]
+        split_source = f"{len(job.cells)} cells drawn in the field file, " + (
+            "each for the vehicle it names" if job.cell_vehicles else "assigned to vehicles"
+        )
+    split = plan_team(
+        job.fields[0],
+        starts,
+        options,
+        nofly=job.nofly,
+        ends=ends,
+        reopt=reopt,
+        initial=initial,
+        pinned=bool(job.cell_vehicles),
+    )
+    routes = list(split.routes)
+    msa = sum(r.metrics.get("sum_min_altitude_m", 0.0) for r in routes)
+    team = {
+        "chi": list(split.chi),
+        "final": {
+            "max_chi": split.max_chi,
+            "range_chi": split.range_chi,
+            "makespan_m": split.makespan_m,
+            "balance": split.balance,
+            "range_m": split.range_m,
+        },
+        "initial": dict(split.initial),
+        "initial_split": split_source,
+    }
+    return routes, Coverage(split.cells, (), msa), list(range(1, vehicles + 1)), team
+
+
+def _fields_team(
+    job: LocalJob, options: PlanOptions, starts: list[Pose], ends: list, reopt: bool
+) -> tuple[list[Route], Coverage, list[int], dict]:
+    """Several fields shared out among the vehicles in pieces (planner.team_fields), as
+    `_field_team`."""
+    tp = plan_team_fields(job.fields, starts, options, nofly=job.nofly, ends=ends, reopt=reopt)
+    routes = list(tp.routes)
+    msa = sum(r.metrics.get("sum_min_altitude_m", 0.0) for r in routes)
+    cells = [c for mine in tp.pieces for c in mine]
+    owners = [v + 1 for v, mine in enumerate(tp.pieces) for _ in mine]
+    chis = list(tp.chi)
+    team = {
+        "chi": chis,
+        "final": {
+            "max_chi": max(chis),
+            "range_chi": max(chis) - min(chis),
+            "makespan_m": tp.makespan_m,
+            "balance": tp.balance,
+            "range_m": tp.range_m,
+        },
+        "initial": dict(tp.initial),
+        "initial_split": f"{len(job.fields)} fields in {len(cells)} pieces (whole, or "
+        "area-balanced cells of the larger), allotted to the vehicles",
+    }
+    return routes, Coverage(tuple(cells), (), msa), owners, team
 
 
 def summary(plan: JobPlan, used: dict | None = None) -> dict:
@@ -351,7 +385,7 @@ def write_outputs(
             cell_vehicles=list(plan.cell_vehicles),
         )
         (stage / "plan.geojson").write_text(json.dumps(plan_geojson(frame, **kw)))
-        if plan.team:
+        if plan.team and len(job.fields) == 1:
             # the team's split as drawn cells (role cell, vehicle k): to edit and plan again
             split = plan_geojson(frame, cells=plan.cover.cells, cell_vehicles=kw["cell_vehicles"])
             (stage / "cells.geojson").write_text(json.dumps(split))

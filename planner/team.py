@@ -694,29 +694,37 @@ def _prepare(area: Polygon) -> Polygon:
     return orient(area, 1.0)
 
 
-def initial_split(area: Polygon, n: int, spacing: float) -> tuple[Polygon, ...]:
-    """n cells of (nearly) equal area: bands along the field's minimum-altitude lanes.
+def initial_split(
+    area: Polygon, n: int, spacing: float, shares: Sequence[float] | None = None
+) -> tuple[Polygon, ...]:
+    """n cells of (nearly) equal area, or of areas in proportion to `shares` (n positive
+    numbers, in sweep order): bands along the field's minimum-altitude lanes.
 
-    Recursive bisection: a piece for k vehicles is cut in the share floor(k/2) : ceil(k/2) by a
-    chord parallel to the lanes (a band of lanes each side), placed by bisection on its offset.
-    Where no such chord leaves two whole pieces at that share (a hole or a notch in the way) the
-    chord across the lanes is tried too and the closer one kept. Cells come out in sweep order.
+    Recursive bisection: a piece for k vehicles is cut in the share floor(k/2) : ceil(k/2) (of
+    the shares, if given) by a chord parallel to the lanes (a band of lanes each side), placed by
+    bisection on its offset. Where no such chord leaves two whole pieces at that share (a hole
+    or a notch in the way) the chord across the lanes is tried too and the closer one kept.
+    Cells come out in sweep order.
     """
     _check_spacing(spacing)
     if n < 1:
         raise PlanningError(f"the number of vehicles must be at least 1, got {n}")
+    weights = [1.0] * n if shares is None else [float(x) for x in shares]
+    if len(weights) != n or not all(math.isfinite(x) and x > 0 for x in weights):
+        raise PlanningError(f"shares must be {n} positive numbers, got {shares!r}")
     area = _prepare(area)
     _, theta = min_altitude(area)
-    cells = _bisect(area, n, theta, spacing)
+    cells = _bisect(area, weights, theta, spacing)
     return tuple(c2 if (c2 := _clean(c)) is not None else c for c in cells)
 
 
-def _bisect(piece: Polygon, k: int, theta: float, spacing: float) -> list[Polygon]:
-    """`piece` in k cells of equal area (see `initial_split`)."""
+def _bisect(piece: Polygon, weights: list[float], theta: float, spacing: float) -> list[Polygon]:
+    """`piece` in len(weights) cells of areas in proportion to them (see `initial_split`)."""
+    k = len(weights)
     if k == 1:
         return [piece]
     k1 = k // 2
-    target = piece.area * k1 / k
+    target = piece.area * sum(weights[:k1]) / sum(weights)
     best = None
     for phi in (theta, theta + 0.5 * math.pi):
         found = _area_cut(piece, target, phi, spacing)
@@ -729,7 +737,9 @@ def _bisect(piece: Polygon, k: int, theta: float, spacing: float) -> list[Polygo
             f"cannot split a {piece.area / 1e4:.2f} ha piece of the field in two whole cells"
         )
     _, below, above = best
-    return _bisect(below, k1, theta, spacing) + _bisect(above, k - k1, theta, spacing)
+    return _bisect(below, weights[:k1], theta, spacing) + _bisect(
+        above, weights[k1:], theta, spacing
+    )
 
 
 def _area_cut(

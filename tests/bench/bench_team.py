@@ -15,6 +15,9 @@
     `vehicle` property does). Re-optimised (pinned) against flown as drawn; same two reductions.
 (2) Balance: N = 2..5 vehicles all launched from the south-west bounding-box corner offset 100 m:
     longest / mean mission length (bar: <= 1.10 on every field and N).
+(4) Several fields: groups of 2-3 bench fields laid side by side 500 m apart, N = 2..4 vehicles
+    from the south-west corner (`plan_team_fields`): balance, the longest mission against the
+    first allotment flown as it is, and the time.
 (3) Speed: 4 vehicles (corners) on farm-150ha-u-two-holes, whole `plan_team` call (bar: <= 10 s).
 
 Lengths are route.total_length of the single-vehicle planner's route per cell (transit from the
@@ -36,6 +39,7 @@ sys.path.insert(0, str(ROOT))
 from geo.read import load  # noqa: E402
 from planner.plan import PlanOptions  # noqa: E402
 from planner.team import initial_split, plan_team  # noqa: E402
+from planner.team_fields import plan_team_fields  # noqa: E402
 
 DEFAULT_FIELDS = ROOT.parent / "shared" / "bench" / "fields"
 OFFSET = 100.0
@@ -119,6 +123,60 @@ def balance(path: Path, n: int) -> dict:
         "initial_makespan_m": tp.initial["makespan_m"],
         "runtime_s": time.perf_counter() - t0,
     }
+
+
+GROUPS = [
+    ("farm-60ha-convex", "thesis-x-shape"),
+    ("farm-150ha-u-two-holes", "farm-60ha-convex"),
+    ("thesis-spiral", "thesis-zigzag", "thesis-double-notch"),
+    ("thesis-comb-holes", "farm-60ha-convex", "thesis-rect-two-holes"),
+]
+
+
+def several_fields(fields_dir: Path) -> list[dict]:
+    """Experiment (4): its table and summary; the rows."""
+    from shapely import affinity
+
+    print(f"{'fields':70} {'N':>2} {'mk0 m':>8} {'mk m':>8} {'gain':>6} {'bal':>6} {'t s':>5}")
+    rows = []
+    for group in GROUPS:
+        polys, x = [], 0.0
+        for name in group:
+            job = load([fields_dir / f"{name}.geojson"])
+            f = job.fields[0]
+            polys.append(affinity.translate(f, x - f.bounds[0], -f.bounds[1]))
+            x += f.bounds[2] - f.bounds[0] + 500.0
+        props = load([fields_dir / f"{group[0]}.geojson"]).field_properties[0]
+        opts = PlanOptions(props["lane_spacing_m"], props["turn_radius_m"])
+        for n in range(2, 5):
+            starts = [(-OFFSET, -OFFSET, 0.0)] * n
+            t0 = time.perf_counter()
+            tp = plan_team_fields(polys, starts, opts)
+            t = time.perf_counter() - t0
+            gain = 1.0 - tp.makespan_m / tp.initial["makespan_m"]
+            rows.append(
+                {
+                    "fields": list(group),
+                    "n": n,
+                    "balance": tp.balance,
+                    "gain": gain,
+                    "makespan_m": tp.makespan_m,
+                    "initial": tp.initial,
+                    "runtime_s": t,
+                }
+            )
+            print(
+                f"{' + '.join(group):70} {n:2d} {tp.initial['makespan_m']:8.0f} "
+                f"{tp.makespan_m:8.0f} {100 * gain:5.1f}% {tp.balance:6.3f} {t:5.1f}",
+                flush=True,
+            )
+    worst = max(rows, key=lambda r: r["balance"])
+    mean = statistics.mean(r["balance"] for r in rows)
+    print(
+        f"balance: mean {mean:.3f}, worst {worst['balance']:.3f} ({' + '.join(worst['fields'])}, "
+        f"N={worst['n']}); max runtime {max(r['runtime_s'] for r in rows):.1f} s"
+    )
+    return rows
 
 
 def corners_experiment(paths: list[Path], drawn: bool) -> list[dict]:
@@ -210,6 +268,10 @@ def main() -> int:
         )
         print(f"max runtime: {max(r['runtime_s'] for r in rows):.1f} s")
         out["balance"] = rows
+    if "4" not in args.skip:
+        print()
+        print("(4) several fields side by side, N = 2..4 from the south-west corner")
+        out["several_fields"] = several_fields(Path(args.fields))
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1))
     return 0

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+import shapely
 from pymavlink import mavwp
 from shapely.geometry import Point
 
@@ -180,3 +181,46 @@ def test_drawn_team_cells_are_flown_by_the_vehicles_they_name(tmp_path):
             assert drawn.buffer(1.0).contains(Point(mid))
     with pytest.raises(MissionError, match="draws 3 team cells for 2 vehicles"):
         plan_job(job, options, settings, vehicles=2)
+
+
+def test_a_team_over_several_fields_flies_them_all(tmp_path):
+    # Three paddocks apart (farm-60 twice and at half size), three vehicles from one point.
+    doc = json.loads((DATA / "farm-60ha-convex.geojson").read_text())
+    field = next(f for f in doc["features"] if f["geometry"]["type"] == "Polygon")
+    ring = field["geometry"]["coordinates"][0]
+    lon0, lat0 = min(p[0] for p in ring), min(p[1] for p in ring)
+
+    def paddock(dlon, dlat, scale):
+        moved = [
+            [lon0 + (x - lon0) * scale + dlon, lat0 + (y - lat0) * scale + dlat] for x, y in ring
+        ]
+        return {**field, "geometry": {"type": "Polygon", "coordinates": [moved]}}
+
+    doc["features"] = [
+        paddock(0.0, 0.0, 1.0),
+        paddock(0.02, 0.0, 1.0),
+        paddock(0.0, -0.012, 0.5),
+        *(f for f in doc["features"] if f["geometry"]["type"] == "Point"),
+    ]
+    path = tmp_path / "paddocks.geojson"
+    path.write_text(json.dumps(doc))
+    job = load([path])
+    settings = MissionSettings(trigger_distance_m=30.0)
+    options = PlanOptions(50.0, 40.0, min_lane_length=settings.switch_distance_m)
+    plan = plan_job(job, options, settings, vehicles=3)
+    info = write_outputs(plan, tmp_path / "team", preview=False)
+    assert violations(plan.check) == [] and plan.check["coverage_fraction"] >= 0.995
+    assert [v["id"] for v in info["vehicles"]] == [1, 2, 3]
+    assert all(v["transects"] > 0 for v in info["vehicles"])
+    assert info["balance"] < 1.10
+    assert info["split"]["makespan_m"] <= info["initial"]["makespan_m"] + 1e-6
+    assert info["initial_split"].startswith("3 fields in ")
+    # every piece is some vehicle's, and the pieces partition the fields
+    assert set(plan.cell_vehicles) == {1, 2, 3}
+    whole = shapely.union_all(list(job.fields))
+    assert (
+        shapely.union_all(list(plan.cover.cells)).symmetric_difference(whole).area
+        < 1e-4 * whole.area
+    )
+    # no drawn-cells file: it could not be read back as one field's split
+    assert not (tmp_path / "team" / "cells.geojson").exists()

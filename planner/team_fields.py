@@ -1,0 +1,289 @@
+"""A team over several fields: pieces of the fields allotted to the vehicles.
+
+`planner.team` splits one field. A job of several fields (paddocks apart from each other) is
+shared out in pieces instead: each field whole, or, where a field alone is more than its share
+of the work, cut into area-balanced cells (`initial_split`). Piece counts are tried step by
+step (the field with the most work per piece cut once more); for each, the pieces go to the
+vehicles greedily, largest first, each to the vehicle it leaves least loaded (its estimated
+work plus the transit to the piece; pieces of one field to different vehicles while there are
+vehicles without one), and every vehicle flies its pieces as one single-vehicle route
+(`plan_coverage` over its pieces). The counts least loaded by estimate are planned, each field
+shared by several vehicles is re-cut in pieces sized to even their routes out (`initial_split`
+with shares, kept if the longest route gets shorter), and the counts with the shortest longest
+route are kept. Then moves of single pieces from the
+longest route's vehicle to another, planned for real, are kept while they shorten the longest
+route, at most _MOVE_PLANS routes planned. Deterministic: ties go to the lower index.
+
+A piece's work is estimated from the field's own route, planned alone from its nearest launch
+point: the route's length without its first transit, shared by area among the field's pieces.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from concurrent.futures import Executor
+from dataclasses import dataclass, field
+
+from shapely.geometry import Point, Polygon
+
+from planner.errors import PlanningError
+from planner.path import Pose, path_length
+from planner.plan import PlanOptions, plan_coverage
+from planner.route import Route
+from planner.team import cell_options, chi, initial_split
+from planner.workers import result, submit, workers
+
+# piece counts planned for real and re-cut (the best by estimate)
+_CANDIDATES = 2
+# rounds of re-cutting the fields shared by several vehicles to even their routes out
+_RECUT_ROUNDS = 2
+# routes planned for the moves of pieces between vehicles, at most
+_MOVE_PLANS = 16
+# worker processes for routes planned side by side
+_WORKERS = 4
+
+
+@dataclass(frozen=True)
+class FieldsTeamPlan:
+    """Pieces and a route per vehicle, with the team's figures and the first allotment's."""
+
+    pieces: tuple[tuple[Polygon, ...], ...]  # per vehicle
+    routes: tuple[Route, ...]
+    chi: tuple[float, ...]  # per vehicle: the sum of its pieces' χ
+    initial: dict  # makespan_m, balance, range_m of the first allotment, before the moves
+    makespan_m: float
+    balance: float
+    range_m: float
+    metrics: dict = field(default_factory=dict, compare=False)
+
+
+def _figures(routes: Sequence[Route]) -> dict:
+    lengths = [r.total_length for r in routes]
+    return {
+        "makespan_m": max(lengths),
+        "balance": max(lengths) / (sum(lengths) / len(lengths)),
+        "range_m": max(lengths) - min(lengths),
+    }
+
+
+def plan_team_fields(
+    fields: Sequence[Polygon],
+    starts: Sequence[Pose],
+    options: PlanOptions,
+    *,
+    nofly: Sequence[Polygon] = (),
+    ends: Sequence[Pose | None] | None = None,
+    reopt: bool = True,
+) -> FieldsTeamPlan:
+    """Share `fields` out among the vehicles launched at `starts` (see the module's text).
+
+    Without `reopt` the allotment least loaded by estimate is flown as it is (no counts
+    planned for real, no re-cuts, no moves). Routes are planned side by side in worker
+    processes where there are any, with the same result."""
+    n = len(starts)
+    if n < 1:
+        raise PlanningError("a team needs at least one vehicle")
+    ends_ = list(ends) if ends is not None else [None] * n
+    with workers(_WORKERS) as pool:
+        return _share_out(fields, starts, options, nofly, ends_, reopt, pool)
+
+
+def _share_out(
+    fields: Sequence[Polygon],
+    starts: Sequence[Pose],
+    options: PlanOptions,
+    nofly: Sequence[Polygon],
+    ends_: Sequence[Pose | None],
+    reopt: bool,
+    pool: Executor | None,
+) -> FieldsTeamPlan:
+    """`plan_team_fields` with the workers' pool (None: in turn)."""
+    n = len(starts)
+    opts = cell_options(options)
+    # every field's holes: a piece's lanes must not reach into a neighbouring piece's hole
+    holes = [Polygon(r) for f in fields for r in f.interiors]
+    planned = 0
+
+    def routes_of(jobs: Sequence[tuple[int, Sequence[Polygon]]]) -> list[Route]:
+        """Routes of vehicles over polygons, (v, polygons) each: side by side in the workers."""
+        nonlocal planned
+        planned += len(jobs)
+        args = [(list(polys), starts[v], opts, nofly, ends_[v], holes) for v, polys in jobs]
+        started = [submit(pool, _route, *a) for a in args]
+        return [result(job, _route, *a) for job, a in zip(started, args, strict=True)]
+
+    def nearest(poly: Polygon) -> int:
+        return min(range(n), key=lambda v: (poly.distance(Point(starts[v][:2])), v))
+
+    # work of each field: its own route without the transit to it
+    alone = routes_of([(nearest(f), [f]) for f in fields])
+    work = [max(r.total_length - path_length(r.transitions[0]), 1.0) for r in alone]
+    share = sum(work) / n
+    # The fields' piece counts: the field with the most work per piece gets one piece more,
+    # step by step, from one piece each up to twice as many pieces as vehicles; the
+    # _CANDIDATES counts whose allotments are least loaded by estimate are planned, and the
+    # one with the shortest longest route is kept (the fewest pieces on a tie).
+    counts = [1] * len(fields)
+    tried: list[tuple[float, int, list, list]] = []
+    while True:
+        if sum(counts) >= n:
+            pieces = _pieces(fields, counts, work, options.spacing)
+            allotted, load = _allot(pieces, starts, n)
+            tried.append((round(max(load), 6), len(pieces), pieces, allotted))
+        k = max(range(len(fields)), key=lambda i: (work[i] / counts[i], -i))
+        if counts[k] >= n or sum(counts) >= 2 * n or work[k] / counts[k] < 0.25 * share:
+            break
+        counts[k] += 1
+    tried.sort(key=lambda t: t[:2])
+
+    def recut(pieces: list, allotted: list[list[int]], routes: list[Route]) -> tuple[list, list]:
+        """Each field shared by several vehicles re-cut so that their routes come out even: a
+        piece's work is in proportion to its area, and each vehicle's piece is sized to bring
+        it to the level that shares the field's work out (`initial_split` with those shares).
+        Fields with the longest routes' vehicles first; a re-cut is kept if the longest route
+        gets shorter; _RECUT_ROUNDS rounds."""
+        owner = {p: v for v in range(n) for p in allotted[v]}
+        for _ in range(_RECUT_ROUNDS):
+            improved = False
+            lengths = [r.total_length for r in routes]
+            shared = sorted(
+                {f for _, f, _ in pieces if len(_of(pieces, f)) > 1},
+                key=lambda f: (-max(lengths[owner[p]] for p in _of(pieces, f)), f),
+            )
+            for f in shared:
+                idx = _of(pieces, f)
+                owners = [owner[p] for p in idx]
+                if len(set(owners)) < len(owners):
+                    continue  # one vehicle flies two of its pieces: no level to share
+                lengths = [r.total_length for r in routes]
+                density = work[f] / fields[f].area
+                other = [
+                    lengths[v] - density * pieces[p][0].area
+                    for p, v in zip(idx, owners, strict=True)
+                ]
+                level = (work[f] + sum(other)) / len(idx)
+                floor = 0.05 * work[f] / len(idx)
+                try:
+                    cells = initial_split(
+                        fields[f], len(idx), options.spacing, [max(floor, level - o) for o in other]
+                    )
+                except PlanningError:
+                    continue
+                trial = list(pieces)
+                for p, c in zip(idx, cells, strict=True):
+                    trial[p] = (c, f, work[f] * c.area / fields[f].area)
+                jobs = [(v, [trial[q][0] for q in allotted[v]]) for v in owners]
+                got = dict(zip(owners, routes_of(jobs), strict=True))
+                new = [got.get(v, r) for v, r in enumerate(routes)]
+                if max(r.total_length for r in new) < max(lengths) - 1e-6:
+                    pieces, routes, improved = trial, new, True
+            if not improved:
+                break
+        return pieces, routes
+
+    chosen = None
+    for _, size, pieces, allotted in tried[: _CANDIDATES if reopt else 1]:
+        got = routes_of([(v, [pieces[p][0] for p in allotted[v]]) for v in range(n)])
+        if chosen is None:
+            first = tuple(got)  # the allotment flown without re-optimisation
+        if reopt:
+            pieces, got = recut(pieces, allotted, got)
+        key = (round(max(r.total_length for r in got), 6), size)
+        if chosen is None or key < chosen[0]:
+            chosen = (key, pieces, allotted, got)
+    assert chosen is not None
+    _, pieces, allotted, routes = chosen
+    # moves of single pieces from the longest route's vehicle, planned for real
+    budget = planned + (_MOVE_PLANS if reopt else 0)
+    while planned < budget:
+        lengths = [r.total_length for r in routes]
+        top = max(range(n), key=lambda v: (lengths[v], -v))
+        best = None
+        movable = allotted[top] if len(allotted[top]) > 1 else []
+        for p in sorted(movable, key=lambda p: (-pieces[p][2], p)):
+            for v in sorted(range(n), key=lambda v: (lengths[v], v)):
+                if v == top or planned + 2 > budget:
+                    continue
+                rest = [pieces[q][0] for q in allotted[top] if q != p]
+                more = [pieces[q][0] for q in (*allotted[v], p)]
+                a, b = routes_of([(top, rest), (v, more)])
+                if max(a.total_length, b.total_length) < lengths[top] - 1e-6:
+                    best = (p, v, a, b)
+                    break
+            if best is not None:
+                break
+        if best is None:
+            break
+        p, v, a, b = best
+        allotted[top] = [q for q in allotted[top] if q != p]
+        allotted[v] = [*allotted[v], p]
+        routes[top], routes[v] = a, b
+    mine = tuple(tuple(pieces[p][0] for p in allotted[v]) for v in range(n))
+    chis = tuple(
+        float(sum(chi(c, starts[v][:2], options.spacing, c2=options.c2) for c in mine[v]))
+        for v in range(n)
+    )
+    fig = _figures(routes)
+    return FieldsTeamPlan(
+        pieces=mine,
+        routes=tuple(routes),
+        chi=chis,
+        initial=_figures(first),
+        makespan_m=fig["makespan_m"],
+        balance=fig["balance"],
+        range_m=fig["range_m"],
+        metrics={"routes_planned": planned, "pieces": len(pieces)},
+    )
+
+
+def _pieces(
+    fields: Sequence[Polygon], counts: Sequence[int], work: Sequence[float], spacing: float
+) -> list[tuple[Polygon, int, float]]:
+    """(piece, its field, its estimated work) for fields cut in `counts` area-balanced cells."""
+    out = []
+    for i, (f, m) in enumerate(zip(fields, counts, strict=True)):
+        cells = initial_split(f, m, spacing) if m > 1 else (f,)
+        out += [(c, i, work[i] * c.area / f.area) for c in cells]
+    return out
+
+
+def _route(
+    polys: list[Polygon],
+    start: Pose,
+    options: PlanOptions,
+    nofly: Sequence[Polygon],
+    end: Pose | None,
+    holes: Sequence[Polygon],
+) -> Route:
+    """A vehicle's single-vehicle route over its pieces."""
+    return plan_coverage(polys, start, options, nofly=nofly, end=end, holes=holes)[1]
+
+
+def _of(pieces: Sequence[tuple[Polygon, int, float]], f: int) -> list[int]:
+    """The indices of field f's pieces, in sweep order."""
+    return [p for p, (_, g, _) in enumerate(pieces) if g == f]
+
+
+def _allot(
+    pieces: Sequence[tuple[Polygon, int, float]], starts: Sequence[Pose], n: int
+) -> tuple[list[list[int]], list[float]]:
+    """Pieces per vehicle: largest first, each to the vehicle it leaves least loaded (work plus
+    twice the distance from the vehicle's launch point or nearest piece to it); a vehicle
+    without a piece first while there are such, and a field's pieces to different vehicles
+    where that is possible."""
+    load = [0.0] * n
+    allotted: list[list[int]] = [[] for _ in range(n)]
+    for p in sorted(range(len(pieces)), key=lambda p: (-pieces[p][2], p)):
+        poly, fld, w = pieces[p]
+
+        def cost(v: int, poly=poly, w=w) -> float:
+            near = [Point(starts[v][:2]), *(pieces[q][0] for q in allotted[v])]
+            return load[v] + w + 2.0 * min(poly.distance(g) for g in near)
+
+        idle = [v for v in range(n) if not allotted[v]]
+        apart = [v for v in range(n) if all(pieces[q][1] != fld for q in allotted[v])]
+        free = [v for v in idle if v in apart] or idle or apart or list(range(n))
+        v = min(free, key=lambda v: (cost(v), v))
+        load[v] = cost(v)
+        allotted[v].append(p)
+    return allotted, load

@@ -1,0 +1,76 @@
+"""A team over several fields: pieces partition the fields, every vehicle flies some, balance."""
+
+from __future__ import annotations
+
+import math
+
+import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely import affinity
+from shapely.geometry import Point, box
+from shapely.geometry.polygon import orient
+from test_decompose import star_polygon
+
+from planner.plan import PlanOptions
+from planner.team_fields import plan_team_fields
+
+OPTS = PlanOptions(40.0, 30.0)
+
+
+def assert_pieces_partition(fields, pieces) -> None:
+    whole = shapely.union_all(list(fields))
+    flat = [p for mine in pieces for p in mine]
+    assert shapely.union_all(flat).symmetric_difference(whole).area < 1e-4 * whole.area
+    assert abs(sum(p.area for p in flat) - whole.area) < 1e-4 * whole.area
+
+
+def test_two_like_fields_go_one_to_each_vehicle() -> None:
+    west = orient(box(0, 0, 600, 400), 1.0)
+    east = affinity.translate(west, 2000, 0)
+    starts = [(1300.0, -200.0, 0.0), (1300.0, -150.0, 0.0)]
+    tp = plan_team_fields([west, east], starts, OPTS)
+    assert sorted(len(mine) for mine in tp.pieces) == [1, 1]
+    for mine, route in zip(tp.pieces, tp.routes, strict=True):
+        (piece,) = mine
+        for t in route.transects:
+            mid = Point((t.entry[0] + t.exit[0]) / 2, (t.entry[1] + t.exit[1]) / 2)
+            assert piece.buffer(1.0).contains(mid)
+    assert tp.balance < 1.05
+    assert tp.makespan_m <= tp.initial["makespan_m"] + 1e-6
+
+
+def test_a_large_field_is_cut_for_a_team_larger_than_the_fields() -> None:
+    big = orient(box(0, 0, 1200, 800), 1.0)
+    small = affinity.translate(orient(box(0, 0, 300, 300), 1.0), 1600, 0)
+    starts = [(-100.0, -100.0, 0.0)] * 3
+    tp = plan_team_fields([big, small], starts, OPTS)
+    assert all(len(mine) >= 1 for mine in tp.pieces)
+    assert_pieces_partition([big, small], tp.pieces)
+    assert tp.balance < 1.15
+    # without re-optimisation: the allotment least loaded by estimate, as it is
+    fixed = plan_team_fields([big, small], starts, OPTS, reopt=False)
+    assert fixed.metrics["routes_planned"] == 2 + 3
+    assert fixed.makespan_m == fixed.initial["makespan_m"]
+    assert tp.makespan_m <= fixed.makespan_m + 1e-6
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seeds=st.lists(st.integers(0, 2**32 - 1), min_size=2, max_size=3),
+    n_holes=st.integers(0, 2),
+    vehicles=st.integers(2, 4),
+)
+def test_pieces_partition_random_fields_and_every_vehicle_flies(
+    seeds: list[int], n_holes: int, vehicles: int
+) -> None:
+    fields = [
+        affinity.translate(star_polygon(seed, 8, n_holes), 2500.0 * k, 0.0)
+        for k, seed in enumerate(seeds)
+    ]
+    starts = [(-1200.0, -1200.0, 0.25 * math.pi)] * vehicles
+    tp = plan_team_fields(fields, starts, OPTS)
+    assert len(tp.pieces) == len(tp.routes) == vehicles
+    assert all(mine and route.transects for mine, route in zip(tp.pieces, tp.routes, strict=True))
+    assert_pieces_partition(fields, tp.pieces)
+    assert tp.makespan_m <= tp.initial["makespan_m"] + 1e-6
