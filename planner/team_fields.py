@@ -124,16 +124,25 @@ def _share_out(
     # _CANDIDATES counts whose allotments are least loaded by estimate are planned, and the
     # one with the shortest longest route is kept (the fewest pieces on a tie).
     counts = [1] * len(fields)
+    cuts: dict[tuple[int, int], tuple[Polygon, ...]] = {}  # (field, count) -> its cells
     tried: list[tuple[float, int, list, list]] = []
     while True:
         if sum(counts) >= n:
-            pieces = _pieces(fields, counts, work, options.spacing)
+            pieces = _pieces(fields, counts, work, cuts)
             allotted, load = _allot(pieces, starts, n)
             tried.append((round(max(load), 6), len(pieces), pieces, allotted))
         k = max(range(len(fields)), key=lambda i: (work[i] / counts[i], -i))
         if counts[k] >= n or sum(counts) >= 2 * n or work[k] / counts[k] < 0.25 * share:
             break
+        try:
+            cuts[k, counts[k] + 1] = initial_split(fields[k], counts[k] + 1, options.spacing)
+        except PlanningError:
+            break  # the field cannot be cut in more whole cells
         counts[k] += 1
+    if not tried:
+        raise PlanningError(
+            f"{len(fields)} fields cannot be cut into pieces for {n} vehicles: use fewer vehicles"
+        )
     tried.sort(key=lambda t: t[:2])
 
     def recut(pieces: list, allotted: list[list[int]], routes: list[Route]) -> tuple[list, list]:
@@ -237,12 +246,16 @@ def _share_out(
 
 
 def _pieces(
-    fields: Sequence[Polygon], counts: Sequence[int], work: Sequence[float], spacing: float
+    fields: Sequence[Polygon],
+    counts: Sequence[int],
+    work: Sequence[float],
+    cuts: dict[tuple[int, int], tuple[Polygon, ...]],
 ) -> list[tuple[Polygon, int, float]]:
-    """(piece, its field, its estimated work) for fields cut in `counts` area-balanced cells."""
+    """(piece, its field, its estimated work) for fields cut in `counts` area-balanced cells
+    (`cuts`: the cells of (field, count), made by `initial_split`)."""
     out = []
     for i, (f, m) in enumerate(zip(fields, counts, strict=True)):
-        cells = initial_split(f, m, spacing) if m > 1 else (f,)
+        cells = cuts[i, m] if m > 1 else (f,)
         out += [(c, i, work[i] * c.area / f.area) for c in cells]
     return out
 
