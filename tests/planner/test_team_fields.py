@@ -12,6 +12,7 @@ from shapely.geometry import Point, box
 from shapely.geometry.polygon import orient
 from test_decompose import star_polygon
 
+from planner import team_fields
 from planner.plan import PlanOptions
 from planner.team_fields import plan_team_fields
 
@@ -47,7 +48,7 @@ def test_a_large_field_is_cut_for_a_team_larger_than_the_fields() -> None:
     tp = plan_team_fields([big, small], starts, OPTS)
     assert all(len(mine) >= 1 for mine in tp.pieces)
     assert_pieces_partition([big, small], tp.pieces)
-    assert tp.balance < 1.15
+    assert tp.balance < 1.06  # the big field re-cut so that its third with the small one is less
     # without re-optimisation: the allotment least loaded by estimate, as it is
     fixed = plan_team_fields([big, small], starts, OPTS, reopt=False)
     assert fixed.metrics["routes_planned"] == 2 + 3
@@ -74,3 +75,16 @@ def test_pieces_partition_random_fields_and_every_vehicle_flies(
     assert all(mine and route.transects for mine, route in zip(tp.pieces, tp.routes, strict=True))
     assert_pieces_partition(fields, tp.pieces)
     assert tp.makespan_m <= tp.initial["makespan_m"] + 1e-6
+
+
+def test_routes_in_worker_processes_are_the_routes_in_turn(monkeypatch) -> None:
+    big = orient(box(0, 0, 1200, 800), 1.0)
+    small = affinity.translate(orient(box(0, 0, 300, 300), 1.0), 1600, 0)
+    starts = [(-100.0, -100.0, 0.0)] * 3
+    side_by_side = plan_team_fields([big, small], starts, OPTS)
+    monkeypatch.setattr(team_fields, "_WORKERS", 0)
+    in_turn = plan_team_fields([big, small], starts, OPTS)
+    assert [r.total_length for r in in_turn.routes] == [r.total_length for r in side_by_side.routes]
+    for a, b in zip(in_turn.pieces, side_by_side.pieces, strict=True):
+        assert all(p.equals_exact(q, 0.0) for p, q in zip(a, b, strict=True))
+    assert in_turn.metrics == side_by_side.metrics
