@@ -368,6 +368,17 @@ def localize(job: Job, frame: LocalFrame | None = None) -> LocalJob:
     """The job in its local frame, every polygon checked in metres."""
     frame = frame or job_frame(job)
     fields = tuple(_local_polygon(a, frame) for a in job.fields)
+    for j in range(len(fields)):
+        for i in range(j):
+            shared = fields[i].intersection(fields[j]).area
+            if shared > 1e-6 * min(fields[i].area, fields[j].area):
+                here, there = job.fields[j].where, job.fields[i].where
+                path = here.split(": ")[0] + ": "
+                raise InputError(
+                    f"{here}: overlaps {there.removeprefix(path)} by "
+                    f"{shared / 1e4:.2f} ha (its lanes would image that ground twice): merge "
+                    "them into one field, or draw them apart"
+                )
     nofly = tuple(_local_polygon(a, frame) for a in job.nofly)
     everything = [*fields, *nofly]
     minx = min(p.bounds[0] for p in everything)

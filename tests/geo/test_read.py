@@ -347,3 +347,20 @@ def test_drawn_team_cells_need_one_field(tmp_path):
     doc = fc(feature([SQUARE]), feature(other), feature([WEST], role="cell"))
     with pytest.raises(InputError, match="team cells split one field; this job has 2"):
         load([write(tmp_path, "two.geojson", doc)])
+
+
+def test_overlapping_fields_are_refused(tmp_path):
+    moved = [[[x + 0.005, y] for x, y in SQUARE]]
+    doc = fc(feature([SQUARE], name="a"), feature(moved, name="b"))
+    with pytest.raises(
+        InputError, match=r"two.geojson: feature 1 'b': overlaps feature 0 'a' by \d+\.\d\d ha"
+    ):
+        load([write(tmp_path, "two.geojson", doc)])
+    # fields that only touch are two fields
+    beside = [[[x + 0.01, y] for x, y in SQUARE]]
+    assert (
+        len(
+            load([write(tmp_path, "beside.geojson", fc(feature([SQUARE]), feature(beside)))]).fields
+        )
+        == 2
+    )
