@@ -10,9 +10,10 @@ vehicles without one), and every vehicle flies its pieces as one single-vehicle 
 (`plan_coverage` over its pieces). The counts least loaded by estimate are planned, each field
 shared by several vehicles is re-cut in pieces sized to even their routes out (`initial_split`
 with shares, kept if the longest route gets shorter), and the counts with the shortest longest
-route are kept. Then moves of single pieces from the
-longest route's vehicle to another, planned for real, are kept while they shorten the longest
-route, at most _MOVE_PLANS routes planned. Deterministic: ties go to the lower index.
+route are kept. Then moves of single pieces from the longest route's vehicle to another,
+planned for real, are kept while they shorten the longest route, at most _MOVE_PLANS routes
+planned. A step whose route cannot be planned is not taken. Deterministic: ties go to the lower
+index.
 
 A piece's work is estimated from the field's own route, planned alone from its nearest launch
 point: the route's length without its first transit, shared by area among the field's pieces.
@@ -24,6 +25,7 @@ from collections.abc import Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
+import shapely
 from shapely.geometry import Point, Polygon
 
 from planner.errors import PlanningError
@@ -50,7 +52,7 @@ class FieldsTeamPlan:
     pieces: tuple[tuple[Polygon, ...], ...]  # per vehicle
     routes: tuple[Route, ...]
     chi: tuple[float, ...]  # per vehicle: the sum of its pieces' χ
-    initial: dict  # makespan_m, balance, range_m of the first allotment, before the moves
+    initial: dict  # makespan_m, balance, range_m of the allotment flown without re-optimising
     makespan_m: float
     balance: float
     range_m: float
@@ -104,19 +106,26 @@ def _share_out(
     holes = [Polygon(r) for f in fields for r in f.interiors]
     planned = 0
 
-    def routes_of(jobs: Sequence[tuple[int, Sequence[Polygon]]]) -> list[Route]:
-        """Routes of vehicles over polygons, (v, polygons) each: side by side in the workers."""
+    errors: list[str] = []
+
+    def routes_of(jobs: Sequence[tuple[int, Sequence[Polygon]]]) -> list[Route] | None:
+        """Routes of vehicles over polygons, (v, polygons) each, side by side in the workers;
+        None if one cannot be planned (why is kept in `errors`)."""
         nonlocal planned
         planned += len(jobs)
         args = [(list(polys), starts[v], opts, nofly, ends_[v], holes) for v, polys in jobs]
         started = [submit(pool, _route, *a) for a in args]
-        return [result(job, _route, *a) for job, a in zip(started, args, strict=True)]
+        got = [result(job, _route, *a) for job, a in zip(started, args, strict=True)]
+        errors.extend(e for _, e in got if e is not None)
+        return None if any(r is None for r, _ in got) else [r for r, _ in got]
 
     def nearest(poly: Polygon) -> int:
         return min(range(n), key=lambda v: (poly.distance(Point(starts[v][:2])), v))
 
     # work of each field: its own route without the transit to it
     alone = routes_of([(nearest(f), [f]) for f in fields])
+    if alone is None:
+        raise PlanningError(f"a field cannot be planned: {errors[0]}")
     work = [max(r.total_length - path_length(r.transitions[0]), 1.0) for r in alone]
     share = sum(work) / n
     # The fields' piece counts: the field with the most work per piece gets one piece more,
@@ -182,7 +191,10 @@ def _share_out(
                 for p, c in zip(idx, cells, strict=True):
                     trial[p] = (c, f, work[f] * c.area / fields[f].area)
                 jobs = [(v, [trial[q][0] for q in allotted[v]]) for v in owners]
-                got = dict(zip(owners, routes_of(jobs), strict=True))
+                made = routes_of(jobs)
+                if made is None:
+                    continue
+                got = dict(zip(owners, made, strict=True))
                 new = [got.get(v, r) for v, r in enumerate(routes)]
                 if max(r.total_length for r in new) < max(lengths) - 1e-6:
                     pieces, routes, improved = trial, new, True
@@ -191,16 +203,19 @@ def _share_out(
         return pieces, routes
 
     chosen = None
+    first: tuple[Route, ...] = ()  # the allotment flown without re-optimisation
     for _, size, pieces, allotted in tried[: _CANDIDATES if reopt else 1]:
         got = routes_of([(v, [pieces[p][0] for p in allotted[v]]) for v in range(n)])
-        if chosen is None:
-            first = tuple(got)  # the allotment flown without re-optimisation
+        if got is None:
+            continue
+        first = first or tuple(got)
         if reopt:
             pieces, got = recut(pieces, allotted, got)
         key = (round(max(r.total_length for r in got), 6), size)
         if chosen is None or key < chosen[0]:
             chosen = (key, pieces, allotted, got)
-    assert chosen is not None
+    if chosen is None:
+        raise PlanningError(f"a vehicle's pieces cannot be planned: {errors[-1]}")
     _, pieces, allotted, routes = chosen
     # moves of single pieces from the longest route's vehicle, planned for real
     budget = planned + (_MOVE_PLANS if reopt else 0)
@@ -215,7 +230,10 @@ def _share_out(
                     continue
                 rest = [pieces[q][0] for q in allotted[top] if q != p]
                 more = [pieces[q][0] for q in (*allotted[v], p)]
-                a, b = routes_of([(top, rest), (v, more)])
+                made = routes_of([(top, rest), (v, more)])
+                if made is None:
+                    continue
+                a, b = made
                 if max(a.total_length, b.total_length) < lengths[top] - 1e-6:
                     best = (p, v, a, b)
                     break
@@ -267,9 +285,12 @@ def _route(
     nofly: Sequence[Polygon],
     end: Pose | None,
     holes: Sequence[Polygon],
-) -> Route:
-    """A vehicle's single-vehicle route over its pieces."""
-    return plan_coverage(polys, start, options, nofly=nofly, end=end, holes=holes)[1]
+) -> tuple[Route | None, str | None]:
+    """A vehicle's single-vehicle route over its pieces, or None and why it cannot be planned."""
+    try:
+        return plan_coverage(polys, start, options, nofly=nofly, end=end, holes=holes)[1], None
+    except (PlanningError, shapely.errors.GEOSException, ValueError) as err:
+        return None, str(err)
 
 
 def _of(pieces: Sequence[tuple[Polygon, int, float]], f: int) -> list[int]:
