@@ -648,6 +648,8 @@ def build_parser() -> argparse.ArgumentParser:
             "plan field.kml -o out --camera sony-a6000-16mm --gsd 3 --vehicle survey-wing",
             "plan field.geojson -o out --profile fleet.toml --vehicle mapper-2m --camera rx100-vii",
             "plan examples/riverina-team.geojson -o out-team --vehicles 3",
+            "plan examples/riverina-team.geojson examples/riverina-cells.geojson -o out-drawn",
+            "plan examples/farm-convex.geojson -o out-sorties --endurance 20",
             "plan field.geojson -o out --launch -34.62,146.05,90 --end rtl --max-items 1000",
         ),
         formatter_class=_Help,
