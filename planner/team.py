@@ -1550,17 +1550,18 @@ def cell_options(options: PlanOptions) -> PlanOptions:
     return replace(options, bridge=False)
 
 
-def _plan_cell(
-    cell: Polygon,
+def plan_cells(
+    cells: Sequence[Polygon],
     start: Pose,
     options: PlanOptions,
     nofly: Sequence[Polygon],
     end: Pose | None,
     holes: Sequence[Polygon],
 ) -> tuple[Route | None, str | None]:
-    """A cell's single-vehicle route, or None and why the planner cannot fly it."""
+    """One vehicle's single-vehicle route over its cells, or None and why the planner cannot
+    fly it (a candidate rejected, not an error)."""
     try:
-        _, route = plan_coverage([cell], start, options, nofly=nofly, end=end, holes=holes)
+        _, route = plan_coverage(list(cells), start, options, nofly=nofly, end=end, holes=holes)
     except (PlanningError, shapely.errors.GEOSException, ValueError) as err:
         return None, str(err)
     return route, None
@@ -1609,7 +1610,7 @@ class _Routes:
         return (tuple(self.starts[i]), None if end is None else tuple(end), shape)
 
     def _job(self, i: int, cell: Polygon) -> tuple:
-        return (cell, self.starts[i], self.options, self.nofly, self.ends[i], self.holes)
+        return ([cell], self.starts[i], self.options, self.nofly, self.ends[i], self.holes)
 
     def prefetch(self, jobs: Iterable[tuple[int, Polygon]]) -> None:
         """Start planning vehicle i's route over each (i, cell) in the workers, if any."""
@@ -1620,7 +1621,7 @@ class _Routes:
             if key in self._cache or key in self._pending:
                 continue
             try:
-                self._pending[key] = self.pool.submit(_plan_cell, *self._job(i, cell))
+                self._pending[key] = self.pool.submit(plan_cells, *self._job(i, cell))
             except (BrokenExecutor, RuntimeError):
                 self.pool = None
 
@@ -1639,7 +1640,7 @@ class _Routes:
                 self.pool = None
         if got is None:
             with within(f"team: cell route {self.planned + 1}"):
-                got = _plan_cell(*self._job(i, cell))
+                got = plan_cells(*self._job(i, cell))
         route, error = got
         if error is not None:
             # A candidate cell the planner cannot fly is a rejected candidate (the caller

@@ -25,14 +25,13 @@ from collections.abc import Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
-import shapely
 from shapely.geometry import Point, Polygon
 
 from planner.errors import PlanningError
 from planner.path import Pose, path_length
-from planner.plan import PlanOptions, plan_coverage
+from planner.plan import PlanOptions
 from planner.route import Route
-from planner.team import cell_options, chi, initial_split
+from planner.team import cell_options, chi, initial_split, plan_cells
 from planner.workers import result, submit, workers
 
 # piece counts planned for real and re-cut (the best by estimate)
@@ -114,8 +113,8 @@ def _share_out(
         nonlocal planned
         planned += len(jobs)
         args = [(list(polys), starts[v], opts, nofly, ends_[v], holes) for v, polys in jobs]
-        started = [submit(pool, _route, *a) for a in args]
-        got = [result(job, _route, *a) for job, a in zip(started, args, strict=True)]
+        started = [submit(pool, plan_cells, *a) for a in args]
+        got = [result(job, plan_cells, *a) for job, a in zip(started, args, strict=True)]
         errors.extend(e for _, e in got if e is not None)
         return None if any(r is None for r, _ in got) else [r for r, _ in got]
 
@@ -276,21 +275,6 @@ def _pieces(
         cells = cuts[i, m] if m > 1 else (f,)
         out += [(c, i, work[i] * c.area / f.area) for c in cells]
     return out
-
-
-def _route(
-    polys: list[Polygon],
-    start: Pose,
-    options: PlanOptions,
-    nofly: Sequence[Polygon],
-    end: Pose | None,
-    holes: Sequence[Polygon],
-) -> tuple[Route | None, str | None]:
-    """A vehicle's single-vehicle route over its pieces, or None and why it cannot be planned."""
-    try:
-        return plan_coverage(polys, start, options, nofly=nofly, end=end, holes=holes)[1], None
-    except (PlanningError, shapely.errors.GEOSException, ValueError) as err:
-        return None, str(err)
 
 
 def _of(pieces: Sequence[tuple[Polygon, int, float]], f: int) -> list[int]:
