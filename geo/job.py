@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from shapely.geometry import Point, Polygon
+from shapely.geometry import MultiPolygon, Point, Polygon
 
 from geo.frame import LocalFrame
 
@@ -67,9 +67,10 @@ class LocalJob:
     field_properties: tuple[dict, ...]
     nofly: tuple[Polygon, ...]
     launches: tuple[LocalLaunch, ...]
-    # drawn team cells, clipped to the field and checked to partition it (`team_cells`), with
-    # their names and, if the file says (property "vehicle"), the vehicle (from 1) of each
-    cells: tuple[Polygon, ...] = ()
+    # drawn team cells, clipped to the fields and checked to partition them (`team_cells`; a
+    # cell over several fields is a MultiPolygon of its pieces), with their names and, if the
+    # file says (property "vehicle"), the vehicle (from 1) of each
+    cells: tuple[Polygon | MultiPolygon, ...] = ()
     cell_names: tuple[str, ...] = ()
     cell_vehicles: tuple[int, ...] = ()
 

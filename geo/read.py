@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from shapely.geometry import Polygon
+from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.polygon import orient
 
 from geo.errors import InputError
@@ -399,15 +399,13 @@ def localize(job: Job, frame: LocalFrame | None = None) -> LocalJob:
         heading = None if q.heading_deg is None else math.radians(90.0 - q.heading_deg)
         launches.append(LocalLaunch(float(x[0]), float(y[0]), heading, q.id))
     props = tuple(a.properties for a in job.fields)
-    cells: tuple[Polygon, ...] = ()
+    cells: tuple[Polygon | MultiPolygon, ...] = ()
     pins: tuple[int, ...] = ()
     if job.cells:
-        if len(fields) != 1:
-            raise InputError(
-                f"{job.cells[0].where}: team cells split one field; this job has {len(fields)}"
-            )
         drawn = [_local_polygon(a, frame) for a in job.cells]
-        cells = team_cells(fields[0], drawn, [a.where for a in job.cells], frame.to_geo)
+        wheres = [a.where for a in job.cells]
+        names = [a.name for a in job.fields]
+        cells = team_cells(fields, drawn, wheres, frame.to_geo, names)
         pins = cell_vehicles(job.cells)
     return LocalJob(
         frame,

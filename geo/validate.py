@@ -7,7 +7,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Polygon
+from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.geometry.polygon import orient
 
 from geo.errors import InputError
@@ -138,51 +138,69 @@ def check_polygon(exterior: Polygon, holes: list[Polygon], where: str) -> Polygo
 
 
 def team_cells(
-    field: Polygon, drawn: Sequence[Polygon], wheres: Sequence[str], to_geo: Callable
-) -> tuple[Polygon, ...]:
-    """Drawn team cells clipped to the field, if they partition it: each one piece of the
-    field, overlapping no other and leaving none of it out, beyond CELL_SLIVER of its area.
-    Overlap slivers go to the cell drawn first."""
-    sliver = CELL_SLIVER * field.area
-    out: list[Polygon] = []
+    fields: Sequence[Polygon],
+    drawn: Sequence[Polygon],
+    wheres: Sequence[str],
+    to_geo: Callable,
+    names: Sequence[str] = (),
+) -> tuple[Polygon | MultiPolygon, ...]:
+    """Drawn team cells clipped to the fields, if they partition them: each one piece of every
+    field it takes ground in, overlapping no other and leaving none of them out, beyond
+    CELL_SLIVER of their area. Overlap slivers go to the cell drawn first. A cell is a Polygon,
+    or with several fields a MultiPolygon of its pieces, one per field (fields' order).
+    `names`: the fields', for messages."""
+    total = sum(f.area for f in fields)
+    sliver = CELL_SLIVER * total
+    several = len(fields) > 1
+    out: list[list[Polygon]] = []
     for cell, where in zip(drawn, wheres, strict=True):
-        inside = cell.intersection(field)
-        parts = [g for g in shapely.get_parts(inside) if g.area > sliver]
-        parts = [g for g in parts if isinstance(g, Polygon)]
-        if not parts:
-            if inside.area > 0.0:
+        pieces: list[Polygon] = []
+        touched = 0.0
+        for k, f in enumerate(fields):
+            inside = cell.intersection(f)
+            touched += inside.area
+            parts = [g for g in shapely.get_parts(inside) if g.area > sliver]
+            parts = [g for g in parts if isinstance(g, Polygon)]
+            if len(parts) > 1:
+                which = f" field '{names[k]}'" if several and k < len(names) else " field"
                 raise InputError(
-                    f"{where}: covers only {inside.area:.0f} m² of the field, a sliver (draw "
-                    "it larger, or leave it out)"
+                    f"{where}: covers {len(parts)} separate parts of the{which}; a vehicle's "
+                    "cell must be one piece of each field (split it, or join the parts)"
+                )
+            pieces += parts
+        if not pieces:
+            if touched > 0.0:
+                raise InputError(
+                    f"{where}: covers only {touched:.0f} m² of the field, a sliver (draw it "
+                    "larger, or leave it out)"
                 )
             raise InputError(f"{where}: does not overlap the field")
-        if len(parts) > 1:
-            raise InputError(
-                f"{where}: covers {len(parts)} separate parts of the field; a vehicle's cell "
-                "must be one piece (split it, or join the parts)"
-            )
-        out.append(parts[0])
+        out.append(pieces)
+    merged = [shapely.union_all(c) for c in out]
     for j in range(len(out)):
         for i in range(j):
-            shared = out[i].intersection(out[j]).area
+            shared = merged[i].intersection(merged[j]).area
             if shared > sliver:
                 raise InputError(
                     f"{wheres[j]}: overlaps {wheres[i]} by {shared / 1e4:.2f} ha of the field "
                     "(cells may share edges, not ground)"
                 )
-    gap = field.difference(shapely.union_all(out))
+    gap = shapely.union_all(list(fields)).difference(shapely.union_all(merged))
     if gap.area > sliver:
         p = gap.representative_point()
         lon, lat = to_geo(np.array([p.x]), np.array([p.y]))
         raise InputError(
             f"the drawn team cells leave {gap.area / 1e4:.2f} ha of the field "
-            f"({100 * gap.area / field.area:.2f} %) in no cell, e.g. near lat {float(lat[0]):.7f}, "
+            f"({100 * gap.area / total:.2f} %) in no cell, e.g. near lat {float(lat[0]):.7f}, "
             f"lon {float(lon[0]):.7f}"
         )
-    cells = []
-    for j, cell in enumerate(out):
-        if j:
-            rest = cell.difference(shapely.union_all(out[:j]))
-            cell = max(shapely.get_parts(rest), key=lambda g: g.area)
-        cells.append(orient(cell, 1.0))
+    cells: list[Polygon | MultiPolygon] = []
+    for j, pieces in enumerate(out):
+        kept = []
+        for piece in pieces:
+            if j:
+                rest = piece.difference(shapely.union_all(merged[:j]))
+                piece = max(shapely.get_parts(rest), key=lambda g: g.area)
+            kept.append(orient(piece, 1.0))
+        cells.append(kept[0] if len(kept) == 1 else MultiPolygon(kept))
     return tuple(cells)

@@ -224,7 +224,21 @@ def _fields_team(
 ) -> tuple[list[Route], Coverage, list[int], dict]:
     """Several fields shared out among the vehicles in pieces (planner.team_fields), as
     `_field_team`."""
-    tp = plan_team_fields(job.fields, starts, options, nofly=job.nofly, ends=ends, reopt=reopt)
+    drawn = None
+    if job.cells:
+        drawn = list(job.cells)
+        if job.cell_vehicles:
+            drawn = [job.cells[job.cell_vehicles.index(v)] for v in range(1, len(starts) + 1)]
+    tp = plan_team_fields(
+        job.fields,
+        starts,
+        options,
+        nofly=job.nofly,
+        ends=ends,
+        reopt=reopt,
+        drawn=drawn,
+        pinned=bool(job.cell_vehicles),
+    )
     routes = list(tp.routes)
     msa = sum(r.metrics.get("sum_min_altitude_m", 0.0) for r in routes)
     cells = [c for mine in tp.pieces for c in mine]
@@ -240,8 +254,17 @@ def _fields_team(
             "range_m": tp.range_m,
         },
         "initial": dict(tp.initial),
-        "initial_split": f"{len(job.fields)} fields in {len(cells)} pieces (whole, or "
-        "area-balanced cells of the larger), allotted to the vehicles",
+        "initial_split": (
+            f"{len(job.fields)} fields in {len(cells)} pieces (whole, or area-balanced cells "
+            "of the larger), allotted to the vehicles"
+            if drawn is None
+            else f"{len(drawn)} cells drawn in the field file over {len(job.fields)} fields, "
+            + (
+                "each for the vehicle it names (flown as drawn)"
+                if job.cell_vehicles
+                else "assigned to vehicles"
+            )
+        ),
     }
     return routes, Coverage(tuple(cells), (), msa), owners, team
 

@@ -25,13 +25,15 @@ from collections.abc import Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
-from shapely.geometry import Point, Polygon
+import numpy as np
+import shapely
+from shapely.geometry import MultiPolygon, Point, Polygon
 
 from planner.errors import PlanningError
 from planner.path import Pose, path_length
 from planner.plan import PlanOptions
 from planner.route import Route
-from planner.team import cell_options, chi, initial_split, plan_cells
+from planner.team import assign_matrix, cell_options, chi, initial_split, plan_cells
 from planner.workers import result, submit, workers
 
 # piece counts planned for real and re-cut (the best by estimate)
@@ -75,18 +77,27 @@ def plan_team_fields(
     nofly: Sequence[Polygon] = (),
     ends: Sequence[Pose | None] | None = None,
     reopt: bool = True,
+    drawn: Sequence[Polygon | MultiPolygon] | None = None,
+    pinned: bool = False,
 ) -> FieldsTeamPlan:
     """Share `fields` out among the vehicles launched at `starts` (see the module's text).
 
     Without `reopt` the allotment least loaded by estimate is flown as it is (no counts
-    planned for real, no re-cuts, no moves). Routes are planned side by side in worker
-    processes where there are any, with the same result."""
+    planned for real, no re-cuts, no moves). `drawn`: one cell per vehicle (its pieces, one per
+    field it takes ground in) instead of the counts tried: assigned to the vehicles (least
+    longest estimated load), or if `pinned` drawn[i] is vehicle i's and flown as drawn (a
+    re-cut or a move would hand a vehicle ground it was not drawn). Routes are planned side by
+    side in worker processes where there are any, with the same result."""
     n = len(starts)
     if n < 1:
         raise PlanningError("a team needs at least one vehicle")
+    if drawn is not None and len(drawn) != n:
+        raise PlanningError(f"{len(drawn)} drawn cells for {n} vehicles")
     ends_ = list(ends) if ends is not None else [None] * n
     with workers(_WORKERS) as pool:
-        return _share_out(fields, starts, options, nofly, ends_, reopt, pool)
+        return _share_out(
+            fields, starts, options, nofly, ends_, reopt and not pinned, pool, drawn, pinned
+        )
 
 
 def _share_out(
@@ -97,6 +108,8 @@ def _share_out(
     ends_: Sequence[Pose | None],
     reopt: bool,
     pool: Executor | None,
+    drawn: Sequence[Polygon | MultiPolygon] | None,
+    pinned: bool,
 ) -> FieldsTeamPlan:
     """`plan_team_fields` with the workers' pool (None: in turn)."""
     n = len(starts)
@@ -134,7 +147,10 @@ def _share_out(
     counts = [1] * len(fields)
     cuts: dict[tuple[int, int], tuple[Polygon, ...]] = {}  # (field, count) -> its cells
     tried: list[tuple[float, int, list, list]] = []
-    while True:
+    if drawn is not None:
+        pieces, allotted = _drawn(fields, drawn, work, starts, pinned)
+        tried.append((0.0, len(pieces), pieces, allotted))
+    while drawn is None:
         if sum(counts) >= n:
             pieces = _pieces(fields, counts, work, cuts)
             allotted, load = _allot(pieces, starts, n)
@@ -275,6 +291,42 @@ def _pieces(
         cells = cuts[i, m] if m > 1 else (f,)
         out += [(c, i, work[i] * c.area / f.area) for c in cells]
     return out
+
+
+def _drawn(
+    fields: Sequence[Polygon],
+    drawn: Sequence[Polygon | MultiPolygon],
+    work: Sequence[float],
+    starts: Sequence[Pose],
+    pinned: bool,
+) -> tuple[list[tuple[Polygon, int, float]], list[list[int]]]:
+    """The pieces of drawn cells and the allotment: cell i to vehicle i if `pinned`, else the
+    assignment of the least longest (then least total) estimated load, work plus twice the
+    distance from the launch point."""
+    pieces: list[tuple[Polygon, int, float]] = []
+    of_cell: list[list[int]] = []
+    for cell in drawn:
+        mine = []
+        for part in shapely.get_parts(cell):
+            f = max(range(len(fields)), key=lambda k: (fields[k].intersection(part).area, -k))
+            mine.append(len(pieces))
+            pieces.append((part, f, work[f] * part.area / fields[f].area))
+        of_cell.append(mine)
+    n = len(starts)
+    if pinned:
+        return pieces, of_cell
+    load = np.array(
+        [
+            [
+                sum(pieces[p][2] for p in of_cell[c])
+                + 2.0 * drawn[c].distance(Point(starts[v][:2]))
+                for c in range(n)
+            ]
+            for v in range(n)
+        ]
+    )
+    order = assign_matrix(load)
+    return pieces, [of_cell[order[v]] for v in range(n)]
 
 
 def _of(pieces: Sequence[tuple[Polygon, int, float]], f: int) -> list[int]:

@@ -342,11 +342,30 @@ def test_drawn_team_cells_name_their_vehicles_right(tmp_path, vehicles, message)
         load([path])
 
 
-def test_drawn_team_cells_need_one_field(tmp_path):
+def test_drawn_team_cells_over_several_fields(tmp_path):
+    # Two fields apart; a north and a south cell, each across both: two pieces each.
     other = [[[x + 0.02, y] for x, y in SQUARE]]
-    doc = fc(feature([SQUARE]), feature(other), feature([WEST], role="cell"))
-    with pytest.raises(InputError, match="team cells split one field; this job has 2"):
-        load([write(tmp_path, "two.geojson", doc)])
+    north = [[6.99, 45.005], [7.04, 45.005], [7.04, 45.02], [6.99, 45.02], [6.99, 45.005]]
+    south = [[6.99, 44.99], [7.04, 44.99], [7.04, 45.005], [6.99, 45.005], [6.99, 44.99]]
+    doc = fc(
+        feature([SQUARE], name="a"),
+        feature(other, name="b"),
+        feature([north], role="cell", name="N", vehicle=2),
+        feature([south], role="cell", name="S", vehicle=1),
+    )
+    job = load([write(tmp_path, "two.geojson", doc)])
+    assert job.cell_vehicles == (2, 1)
+    assert [len(shapely.get_parts(c)) for c in job.cells] == [2, 2]
+    whole = shapely.union_all(list(job.fields))
+    assert shapely.union_all(list(job.cells)).symmetric_difference(whole).area < 1e-6 * whole.area
+    # a cell that takes two separate parts of one field is refused, naming that field
+    u = [[6.99, 44.99], [7.04, 44.99], [7.04, 45.02], [7.008, 45.02], [7.008, 44.995]]
+    u += [[7.002, 44.995], [7.002, 45.02], [6.99, 45.02], [6.99, 44.99]]
+    middle = [[7.002, 44.995], [7.008, 44.995], [7.008, 45.02], [7.002, 45.02], [7.002, 44.995]]
+    doc = fc(feature([SQUARE], name="a"), feature(other, name="b"))
+    doc["features"] += [feature([u], role="cell"), feature([middle], role="cell")]
+    with pytest.raises(InputError, match="covers 2 separate parts of the field 'a'"):
+        load([write(tmp_path, "u.geojson", doc)])
 
 
 def test_overlapping_fields_are_refused(tmp_path):

@@ -224,3 +224,42 @@ def test_a_team_over_several_fields_flies_them_all(tmp_path):
     )
     # no drawn-cells file: it could not be read back as one field's split
     assert not (tmp_path / "team" / "cells.geojson").exists()
+    # drawn cells across the fields: the two big paddocks for vehicle 2, the small one for 1
+    cut = lat0 - 0.0005
+    cells = [
+        [
+            [lon0 - 0.01, cut],
+            [lon0 + 0.05, cut],
+            [lon0 + 0.05, lat0 + 0.02],
+            [lon0 - 0.01, lat0 + 0.02],
+        ],
+        [
+            [lon0 - 0.01, lat0 - 0.03],
+            [lon0 + 0.05, lat0 - 0.03],
+            [lon0 + 0.05, cut],
+            [lon0 - 0.01, cut],
+        ],
+    ]
+    doc["features"] += [
+        {
+            "type": "Feature",
+            "properties": {"role": "cell", "vehicle": 2 - k},
+            "geometry": {"type": "Polygon", "coordinates": [ring + ring[:1]]},
+        }
+        for k, ring in enumerate(cells)
+    ]
+    path.write_text(json.dumps(doc))
+    job = load([path])
+    plan = plan_job(job, options, settings, vehicles=2)
+    info = write_outputs(plan, tmp_path / "drawn", preview=False)
+    assert violations(plan.check) == [] and plan.check["coverage_fraction"] >= 0.995
+    assert info["initial_split"].endswith("each for the vehicle it names (flown as drawn)")
+    big = shapely.union_all(list(job.fields[:2]))
+    mine = [
+        shapely.union_all(
+            [c for c, v in zip(plan.cover.cells, plan.cell_vehicles, strict=True) if v == k]
+        )
+        for k in (1, 2)
+    ]
+    assert mine[1].symmetric_difference(big).area < 1e-4 * big.area
+    assert mine[0].symmetric_difference(job.fields[2]).area < 1e-4 * job.fields[2].area

@@ -190,7 +190,7 @@ def test_drawn_cells_partition_random_fields_or_are_refused(
     drawn = [d for d in drawn if d.intersection(poly).area > 0.0]
     wheres = [f"cell {k}" for k in range(len(drawn))]
     try:
-        cells = team_cells(poly, drawn, wheres, lambda x, y: (x, y))
+        cells = team_cells([poly], drawn, wheres, lambda x, y: (x, y))
     except InputError as e:
         assert "separate parts of the field" in str(e) or "a sliver" in str(e), str(e)
         return

@@ -8,7 +8,7 @@ import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely import affinity
-from shapely.geometry import Point, box
+from shapely.geometry import MultiPolygon, Point, box
 from shapely.geometry.polygon import orient
 from test_decompose import star_polygon
 
@@ -88,3 +88,27 @@ def test_routes_in_worker_processes_are_the_routes_in_turn(monkeypatch) -> None:
     for a, b in zip(in_turn.pieces, side_by_side.pieces, strict=True):
         assert all(p.equals_exact(q, 0.0) for p, q in zip(a, b, strict=True))
     assert in_turn.metrics == side_by_side.metrics
+
+
+def test_drawn_cells_over_several_fields() -> None:
+    # A north and a south cell across two fields; vehicle 0 launches north of them, 1 south.
+    west = orient(box(0, 0, 600, 400), 1.0)
+    east = affinity.translate(west, 2000, 0)
+    north = MultiPolygon([box(0, 200, 600, 400), box(2000, 200, 2600, 400)])
+    south = MultiPolygon([box(0, 0, 600, 200), box(2000, 0, 2600, 200)])
+    starts = [(1300.0, 700.0, 0.0), (1300.0, -300.0, 0.0)]
+
+    def flies(pieces, cell) -> bool:
+        return shapely.union_all(list(pieces)).symmetric_difference(cell).area < 1e-6
+
+    # pinned: flown as drawn, vehicle 0 the south cell, re-optimised or not
+    pinned = plan_team_fields([west, east], starts, OPTS, drawn=[south, north], pinned=True)
+    assert flies(pinned.pieces[0], south) and flies(pinned.pieces[1], north)
+    assert pinned.makespan_m == pinned.initial["makespan_m"]
+    # not pinned: each cell to the vehicle nearer it
+    free = plan_team_fields([west, east], starts, OPTS, drawn=[south, north], reopt=False)
+    assert flies(free.pieces[0], north) and flies(free.pieces[1], south)
+    assert free.makespan_m < pinned.makespan_m
+    moved = plan_team_fields([west, east], starts, OPTS, drawn=[south, north])
+    assert_pieces_partition([west, east], moved.pieces)
+    assert moved.makespan_m <= free.makespan_m + 1e-6
