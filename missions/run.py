@@ -183,15 +183,12 @@ def _field_team(
     """One field split among the vehicles (planner.team): routes, cells, each cell's vehicle
     and the team's figures."""
     vehicles = len(starts)
-    initial, split_source = None, "area-balanced strips"
-    if job.cells:
-        # vehicle v's cell first for v = 1, 2, ..., if the file says which is whose
-        initial = list(job.cells)
-        if job.cell_vehicles:
-            initial = [job.cells[job.cell_vehicles.index(v)] for v in range(1, vehicles + 1)]
+    initial, split_source = _drawn(job), "area-balanced strips"
+    if initial is not None:
         split_source = f"{len(job.cells)} cells drawn in the field file, " + (
             "each for the vehicle it names" if job.cell_vehicles else "assigned to vehicles"
         )
+    pinned = bool(job.cell_vehicles)
     split = plan_team(
         job.fields[0],
         starts,
@@ -200,7 +197,7 @@ def _field_team(
         ends=ends,
         reopt=reopt,
         initial=initial,
-        pinned=bool(job.cell_vehicles),
+        pinned=pinned,
     )
     routes = list(split.routes)
     msa = sum(r.metrics.get("sum_min_altitude_m", 0.0) for r in routes)
@@ -219,16 +216,22 @@ def _field_team(
     return routes, Coverage(split.cells, (), msa), list(range(1, vehicles + 1)), team
 
 
+def _drawn(job: LocalJob) -> list | None:
+    """The drawn team cells (None: none), vehicle 1's first, then 2's, ... if the file says
+    whose is whose."""
+    if not job.cells:
+        return None
+    if not job.cell_vehicles:
+        return list(job.cells)
+    return [job.cells[job.cell_vehicles.index(v)] for v in range(1, len(job.cells) + 1)]
+
+
 def _fields_team(
     job: LocalJob, options: PlanOptions, starts: list[Pose], ends: list, reopt: bool
 ) -> tuple[list[Route], Coverage, list[int], dict]:
     """Several fields shared out among the vehicles in pieces (planner.team_fields), as
     `_field_team`."""
-    drawn = None
-    if job.cells:
-        drawn = list(job.cells)
-        if job.cell_vehicles:
-            drawn = [job.cells[job.cell_vehicles.index(v)] for v in range(1, len(starts) + 1)]
+    drawn, pinned = _drawn(job), bool(job.cell_vehicles)
     tp = plan_team_fields(
         job.fields,
         starts,
@@ -237,7 +240,7 @@ def _fields_team(
         ends=ends,
         reopt=reopt,
         drawn=drawn,
-        pinned=bool(job.cell_vehicles),
+        pinned=pinned,
     )
     routes = list(tp.routes)
     msa = sum(r.metrics.get("sum_min_altitude_m", 0.0) for r in routes)
