@@ -46,6 +46,10 @@ Beyond the thesis:
   best split it planned: never worse than the initial one. Routes are planned once per cell
   and launch pose (vehicles launched together share them).
 
+The initial cells may be the operator's (`initial`, drawn by hand as the thesis's were) and
+pinned to their vehicles (`pinned`): a pinned cell keeps its anchor, the point of the drawn cell
+farthest from its edges, through every re-cut, and is never reassigned.
+
 Cells are single Polygons, exterior counter-clockwise. A cell may enclose holes of the field or be
 notched by holes that a cut passed through. Everything is deterministic: searches are seeded by
 nothing but the geometry, ties go to the lower index, and the route-based step is bounded by
@@ -1306,14 +1310,14 @@ def team_split(
     _check_spacing(spacing)
     if not starts:
         raise PlanningError("a team needs at least one vehicle")
+    if pinned and initial is None:
+        raise PlanningError("pinned cells need the initial cells")
     t0 = time.perf_counter()
     area = _prepare(area)
     if initial is None:
         cells = initial_split(area, len(starts), spacing)
     else:
         cells = _check_partition(area, initial, len(starts))
-    if pinned and initial is None:
-        raise PlanningError("pinned cells need the initial cells")
     order = range(len(cells)) if pinned else assign(cells, starts, spacing, c1, c2)
     first = tuple(cells[k] for k in order)
     first_chi = _chis(first, starts, spacing, c1, c2)
