@@ -23,6 +23,8 @@ class Area:
     properties: dict = field(default_factory=dict, compare=False)
     # per ring (exterior, then holes): each vertex's index in the file, for error messages
     vertex_indices: tuple = field(default=(), compare=False)
+    # where its whole feature came from: the parts of one MultiPolygon share it ("" if alone)
+    feature: str = field(default="", compare=False)
 
 
 @dataclass(frozen=True)

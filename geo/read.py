@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import shapely
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.polygon import orient
 
@@ -42,6 +43,7 @@ class _RawArea:
     where: str
     rings: list  # [exterior, hole, ...], each a sequence of (lon, lat)
     properties: dict = field(default_factory=dict)
+    feature: str = ""  # where its whole feature came from (one MultiPolygon's parts share it)
 
 
 @dataclass
@@ -137,7 +139,7 @@ def _geojson_geometry(geom: dict, props: dict, name: str, where: str, raw: _Raw)
             raise InputError(f"{where}: empty polygon")
         sub = f"{where}, polygon {k}" if kind == "MultiPolygon" else where
         nm = f"{name} #{k}" if kind == "MultiPolygon" else name
-        raw.areas.append(_RawArea(nm, role, sub, rings, dict(props)))
+        raw.areas.append(_RawArea(nm, role, sub, rings, dict(props), where))
 
 
 # --- KML ---------------------------------------------------------------------------------
@@ -194,7 +196,7 @@ def _kml(path: Path, raw: _Raw) -> None:
             if not outer:
                 raise InputError(f"{sub}: Polygon without outerBoundaryIs")
             rings = [_kml_coords(outer[0].text, sub)] + [_kml_coords(r.text, sub) for r in inner]
-            raw.areas.append(_RawArea(name, role, sub, rings, props))
+            raw.areas.append(_RawArea(name, role, sub, rings, props, where))
         for k, pt in enumerate(q(pm, ".//*[local-name()='Point']/*[local-name()='coordinates']")):
             sub = f"{where}, point {k}"
             if _role(explicit, sub, "launch") != "launch":
@@ -337,7 +339,9 @@ def _clean_areas(raws: Iterable[_RawArea]) -> list[Area]:
             lonlat[:, 0] = unwrap_longitudes(lonlat[:, 0], ref)
             rings.append((lonlat, idx))
         poly = Polygon(rings[0][0], [h[0] for h in rings[1:]])
-        out.append(Area(r.name, poly, r.where, dict(r.properties), tuple(i for _, i in rings)))
+        out.append(
+            Area(r.name, poly, r.where, dict(r.properties), tuple(i for _, i in rings), r.feature)
+        )
     return out
 
 
@@ -401,12 +405,19 @@ def localize(job: Job, frame: LocalFrame | None = None) -> LocalJob:
     props = tuple(a.properties for a in job.fields)
     cells: tuple[Polygon | MultiPolygon, ...] = ()
     pins: tuple[int, ...] = ()
+    cell_names: tuple[str, ...] = ()
     if job.cells:
-        drawn = [_local_polygon(a, frame) for a in job.cells]
-        wheres = [a.where for a in job.cells]
+        # the polygons of one feature (a MultiPolygon) are one cell
+        groups: dict[str, list[Area]] = {}
+        for a in job.cells:
+            groups.setdefault(a.feature or a.where, []).append(a)
+        heads = [g[0] for g in groups.values()]
+        drawn = [shapely.union_all([_local_polygon(a, frame) for a in g]) for g in groups.values()]
+        wheres = [a.feature or a.where for a in heads]
         names = [a.name for a in job.fields]
         cells = team_cells(fields, drawn, wheres, frame.to_geo, names)
-        pins = cell_vehicles(job.cells)
+        pins = cell_vehicles(heads)
+        cell_names = tuple(str(a.properties.get("name") or a.name) for a in heads)
     return LocalJob(
         frame,
         fields,
@@ -415,7 +426,7 @@ def localize(job: Job, frame: LocalFrame | None = None) -> LocalJob:
         nofly,
         tuple(launches),
         cells,
-        tuple(a.name for a in job.cells),
+        cell_names,
         pins,
     )
 

@@ -411,9 +411,21 @@ def write_outputs(
             cell_vehicles=list(plan.cell_vehicles),
         )
         (stage / "plan.geojson").write_text(json.dumps(plan_geojson(frame, **kw)))
-        if plan.team and len(job.fields) == 1:
-            # the team's split as drawn cells (role cell, vehicle k): to edit and plan again
-            split = plan_geojson(frame, cells=plan.cover.cells, cell_vehicles=kw["cell_vehicles"])
+        if plan.team:
+            # the team's split as drawn cells, one per vehicle (role cell, vehicle k; over
+            # several fields a MultiPolygon of its pieces): to edit and plan again
+            mine = [
+                unary_union(
+                    [
+                        c
+                        for c, k in zip(plan.cover.cells, plan.cell_vehicles, strict=True)
+                        if k == v.id
+                    ]
+                )
+                for v in plan.vehicles
+            ]
+            ids = [v.id for v in plan.vehicles]
+            split = plan_geojson(frame, cells=mine, cell_vehicles=ids)
             (stage / "cells.geojson").write_text(json.dumps(split))
         (stage / "plan.kml").write_text(plan_kml(frame, **kw))
         (stage / "summary.json").write_text(json.dumps(info, indent=1) + "\n")

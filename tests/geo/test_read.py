@@ -383,3 +383,20 @@ def test_overlapping_fields_are_refused(tmp_path):
         )
         == 2
     )
+
+
+def test_a_multipolygon_cell_is_one_cell(tmp_path):
+    other = [[[x + 0.02, y] for x, y in SQUARE]]
+    west, east = strip(6.99, 7.015), strip(7.015, 7.04)
+    doc = fc(feature([SQUARE], name="a"), feature(other, name="b"))
+    doc["features"].append(
+        {
+            "type": "Feature",
+            "properties": {"role": "cell", "name": "both", "vehicle": 1},
+            "geometry": {"type": "MultiPolygon", "coordinates": [[west], [east]]},
+        }
+    )
+    job = load([write(tmp_path, "multi.geojson", doc)])
+    assert job.cell_names == ("both",) and job.cell_vehicles == (1,)
+    (cell,) = job.cells
+    assert len(shapely.get_parts(cell)) == 2

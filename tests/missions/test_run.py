@@ -222,8 +222,17 @@ def test_a_team_over_several_fields_flies_them_all(tmp_path):
         shapely.union_all(list(plan.cover.cells)).symmetric_difference(whole).area
         < 1e-4 * whole.area
     )
-    # no drawn-cells file: it could not be read back as one field's split
-    assert not (tmp_path / "team" / "cells.geojson").exists()
+    # the split written as drawn cells, one per vehicle over the fields, flies the same again
+    again = plan_job(
+        load([path, tmp_path / "team" / "cells.geojson"]),
+        options,
+        settings,
+        vehicles=3,
+        reopt=False,
+    )
+    assert [v.route.total_length for v in again.vehicles] == pytest.approx(
+        [v.route.total_length for v in plan.vehicles], abs=1.0
+    )
     # drawn cells across the fields: the two big paddocks for vehicle 2, the small one for 1
     cut = lat0 - 0.0005
     cells = [
