@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 
@@ -185,7 +186,11 @@ def team_cells(
                     f"{wheres[j]}: overlaps {wheres[i]} by {shared / 1e4:.2f} ha of the field "
                     "(cells may share edges, not ground)"
                 )
-    gap = shapely.union_all(list(fields)).difference(shapely.union_all(merged))
+    # one difference at a time: GEOS's unary union can drop a cell of a near coverage (see
+    # planner.team.union_cells)
+    gap = functools.reduce(
+        shapely.difference, merged, functools.reduce(shapely.union, fields, Polygon())
+    )
     if gap.area > sliver:
         p = gap.representative_point()
         lon, lat = to_geo(np.array([p.x]), np.array([p.y]))
@@ -199,7 +204,7 @@ def team_cells(
         kept = []
         for piece in pieces:
             if j:
-                rest = piece.difference(shapely.union_all(merged[:j]))
+                rest = functools.reduce(shapely.difference, merged[:j], piece)
                 piece = max(shapely.get_parts(rest), key=lambda g: g.area)
             kept.append(orient(piece, 1.0))
         cells.append(kept[0] if len(kept) == 1 else MultiPolygon(kept))

@@ -26,7 +26,7 @@ from planner.path import Pose
 from planner.plan import Coverage, PlanOptions, plan_coverage
 from planner.progress import report
 from planner.route import Route
-from planner.team import cell_options, plan_team
+from planner.team import cell_options, plan_team, union_cells
 from planner.team_fields import plan_team_fields
 
 
@@ -415,7 +415,7 @@ def write_outputs(
             # the team's split as drawn cells, one per vehicle (role cell, vehicle k; over
             # several fields a MultiPolygon of its pieces): to edit and plan again
             mine = [
-                unary_union(
+                union_cells(
                     [
                         c
                         for c, k in zip(plan.cover.cells, plan.cell_vehicles, strict=True)

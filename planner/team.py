@@ -58,6 +58,7 @@ counts of planned routes, not by time (an explicit time budget is the only excep
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import time
@@ -71,6 +72,7 @@ import numpy as np
 import shapely
 import visilibity as vis
 from shapely.geometry import LineString, Point, Polygon
+from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 from shapely.ops import polylabel
 
@@ -1278,7 +1280,7 @@ def _check_partition(area: Polygon, cells: Sequence[Polygon], n: int) -> tuple[P
         if not isinstance(c, Polygon) or c.is_empty or not c.is_valid:
             raise PlanningError(f"initial cell {i} is not a valid Polygon")
         out.append(orient(c, 1.0))
-    gap = shapely.union_all(out).symmetric_difference(area).area
+    gap = union_cells(out).symmetric_difference(area).area
     overlap = sum(c.area for c in out) - area.area
     if gap > 1e-4 * area.area or abs(overlap) > 1e-4 * area.area:
         raise PlanningError("the initial cells do not partition the area (gap or overlap)")
@@ -1595,7 +1597,7 @@ class _Routes:
         self.starts, self.nofly, self.ends = starts, nofly, ends
         self.options = cell_options(options)
         # the whole field's holes: a cell's lanes must not reach into a neighbouring hole
-        whole = shapely.union_all(list(cells))
+        whole = union_cells(cells)
         self.holes = [Polygon(r) for p in getattr(whole, "geoms", [whole]) for r in p.interiors]
         # keyed by launch and end pose, not by vehicle: vehicles launched together share routes
         self._cache: dict[tuple, Route | None] = {}
@@ -2036,9 +2038,20 @@ def refine_by_routes(
         )
 
 
+def union_cells(cells: Sequence[BaseGeometry]) -> BaseGeometry:
+    """The union of cells that (nearly) partition an area, one pair at a time.
+
+    Not `shapely.union_all`: on cells meeting along edges noded slightly apart (a near
+    coverage), GEOS 3.14's unary union can drop a whole cell. Found on a χ split of a random
+    star field with two holes: three cells of 37.5, 37.2 and 37.2 ha, union_all 74.7 ha, the
+    pairwise union 111.9 ha (the field).
+    """
+    return functools.reduce(shapely.union, cells, Polygon())
+
+
 def _union(cells: Sequence[Polygon]) -> Polygon:
     """The area the cells partition (rounding specks dropped)."""
-    parts = [g for g in shapely.get_parts(shapely.union_all(cells)) if g.area > AREA_EPS]
+    parts = [g for g in shapely.get_parts(union_cells(cells)) if g.area > AREA_EPS]
     return orient(max(parts, key=lambda g: g.area), 1.0)
 
 

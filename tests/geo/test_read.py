@@ -6,6 +6,7 @@ import shapely
 
 from geo.errors import InputError
 from geo.read import load, read_job
+from planner.team import union_cells
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 SQUARE = [[7.0, 45.0], [7.01, 45.0], [7.01, 45.01], [7.0, 45.01], [7.0, 45.0]]
@@ -253,7 +254,7 @@ def test_drawn_team_cells_are_clipped_to_the_field(tmp_path):
     field = job.fields[0]
     assert job.cell_names == ("W", "E") and job.cell_vehicles == (2, 1)
     assert abs(sum(c.area for c in job.cells) - field.area) < 1e-6 * field.area
-    assert shapely.union_all(job.cells).symmetric_difference(field).area < 1e-6 * field.area
+    assert union_cells(job.cells).symmetric_difference(field).area < 1e-6 * field.area
     # the hole (it straddles lon 7.005) stays out of both cells, and each cell is west or east
     west, east = job.cells
     assert west.centroid.x < 0.0 < east.centroid.x
@@ -356,8 +357,8 @@ def test_drawn_team_cells_over_several_fields(tmp_path):
     job = load([write(tmp_path, "two.geojson", doc)])
     assert job.cell_vehicles == (2, 1)
     assert [len(shapely.get_parts(c)) for c in job.cells] == [2, 2]
-    whole = shapely.union_all(list(job.fields))
-    assert shapely.union_all(list(job.cells)).symmetric_difference(whole).area < 1e-6 * whole.area
+    whole = union_cells(list(job.fields))
+    assert union_cells(list(job.cells)).symmetric_difference(whole).area < 1e-6 * whole.area
     # a cell that takes two separate parts of one field is refused, naming that field
     u = [[6.99, 44.99], [7.04, 44.99], [7.04, 45.02], [7.008, 45.02], [7.008, 44.995]]
     u += [[7.002, 44.995], [7.002, 45.02], [6.99, 45.02], [6.99, 44.99]]

@@ -6,7 +6,6 @@ import json
 from pathlib import Path
 
 import pytest
-import shapely
 from pymavlink import mavwp
 from shapely.geometry import Point
 
@@ -18,6 +17,7 @@ from missions.item import DO_LAND_START, NAV_LAND, NAV_TAKEOFF, NAV_WAYPOINT
 from missions.run import plan_job, write_outputs
 from missions.vehicle import MissionSettings
 from planner.plan import PlanOptions
+from planner.team import union_cells
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 FIELDS = ["farm-150ha-u-two-holes", "thesis-comb-holes", "thesis-spiral", "vm25-03"]
@@ -217,11 +217,8 @@ def test_a_team_over_several_fields_flies_them_all(tmp_path):
     assert info["initial_split"].startswith("3 fields in ")
     # every piece is some vehicle's, and the pieces partition the fields
     assert set(plan.cell_vehicles) == {1, 2, 3}
-    whole = shapely.union_all(list(job.fields))
-    assert (
-        shapely.union_all(list(plan.cover.cells)).symmetric_difference(whole).area
-        < 1e-4 * whole.area
-    )
+    whole = union_cells(list(job.fields))
+    assert union_cells(list(plan.cover.cells)).symmetric_difference(whole).area < 1e-4 * whole.area
     # the split written as drawn cells, one per vehicle over the fields, flies the same again
     again = plan_job(
         load([path, tmp_path / "team" / "cells.geojson"]),
@@ -263,9 +260,9 @@ def test_a_team_over_several_fields_flies_them_all(tmp_path):
     info = write_outputs(plan, tmp_path / "drawn", preview=False)
     assert violations(plan.check) == [] and plan.check["coverage_fraction"] >= 0.995
     assert info["initial_split"].endswith("each for the vehicle it names (flown as drawn)")
-    big = shapely.union_all(list(job.fields[:2]))
+    big = union_cells(list(job.fields[:2]))
     mine = [
-        shapely.union_all(
+        union_cells(
             [c for c, v in zip(plan.cover.cells, plan.cell_vehicles, strict=True) if v == k]
         )
         for k in (1, 2)

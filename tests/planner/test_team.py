@@ -44,6 +44,7 @@ from planner.team import (
     plan_team,
     refine_by_routes,
     team_split,
+    union_cells,
 )
 
 # Cells partition the field: gaps and overlaps below 0.01 % of its area (the rule).
@@ -60,8 +61,8 @@ def assert_partition(area: Polygon, cells: tuple[Polygon, ...], n: int) -> None:
         assert cell.is_valid, shapely.is_valid_reason(cell)
         assert cell.exterior.is_ccw
         assert cell.area > 0.0
-    gap = shapely.union_all(cells).symmetric_difference(area).area
-    overlap = sum(c.area for c in cells) - shapely.union_all(cells).area
+    gap = union_cells(cells).symmetric_difference(area).area
+    overlap = sum(c.area for c in cells) - union_cells(cells).area
     assert gap < PARTITION_TOL * area.area
     assert overlap < PARTITION_TOL * area.area
 
@@ -249,6 +250,8 @@ def starts_around(poly: Polygon, n: int, seed: int) -> list[tuple[float, float]]
 
 # found by this test: despiking a pair's union cascaded into 3059 m² of real area (a gap)
 @example(seed=172, n=11, n_holes=3, vehicles=3, search="dfs")
+# found by this test: GEOS's unary union dropped a whole cell of this split (`union_cells`)
+@example(seed=66674, n=14, n_holes=2, vehicles=3, search="dfs")
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     seed=st.integers(0, 2**32 - 1),

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely import affinity
@@ -14,15 +13,16 @@ from test_decompose import star_polygon
 
 from planner import team_fields
 from planner.plan import PlanOptions
+from planner.team import union_cells
 from planner.team_fields import plan_team_fields
 
 OPTS = PlanOptions(40.0, 30.0)
 
 
 def assert_pieces_partition(fields, pieces) -> None:
-    whole = shapely.union_all(list(fields))
+    whole = union_cells(list(fields))
     flat = [p for mine in pieces for p in mine]
-    assert shapely.union_all(flat).symmetric_difference(whole).area < 1e-4 * whole.area
+    assert union_cells(flat).symmetric_difference(whole).area < 1e-4 * whole.area
     assert abs(sum(p.area for p in flat) - whole.area) < 1e-4 * whole.area
 
 
@@ -99,7 +99,7 @@ def test_drawn_cells_over_several_fields() -> None:
     starts = [(1300.0, 700.0, 0.0), (1300.0, -300.0, 0.0)]
 
     def flies(pieces, cell) -> bool:
-        return shapely.union_all(list(pieces)).symmetric_difference(cell).area < 1e-6
+        return union_cells(list(pieces)).symmetric_difference(cell).area < 1e-6
 
     # pinned: flown as drawn, vehicle 0 the south cell, re-optimised or not
     pinned = plan_team_fields([west, east], starts, OPTS, drawn=[south, north], pinned=True)
