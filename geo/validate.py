@@ -187,7 +187,7 @@ def team_cells(
                     "(cells may share edges, not ground)"
                 )
     # one difference at a time: GEOS's unary union can drop a cell of a near coverage (see
-    # planner.team.union_cells)
+    # planner.coverage.union_cells)
     gap = functools.reduce(
         shapely.difference, merged, functools.reduce(shapely.union, fields, Polygon())
     )

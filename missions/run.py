@@ -22,11 +22,12 @@ from missions.geometry import flown_length, imaging_spans, mission_polyline, spa
 from missions.item import MissionItem
 from missions.preview import render_png
 from missions.vehicle import MissionSettings
+from planner.coverage import union_cells
 from planner.path import Pose
 from planner.plan import Coverage, PlanOptions, plan_coverage
 from planner.progress import report
 from planner.route import Route
-from planner.team import cell_options, plan_team, union_cells
+from planner.team import cell_options, plan_team
 from planner.team_fields import plan_team_fields
 
 

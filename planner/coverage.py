@@ -7,6 +7,7 @@ footprint rule of DESIGN.md ("What done means"). Lanes are given as `Lane`-like 
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -89,3 +90,14 @@ def length_over(lanes: Lanes, region: BaseGeometry) -> float:
     if not hit.any():
         return 0.0
     return float(shapely.length(shapely.intersection(lines[hit], region)).sum())
+
+
+def union_cells(cells: Sequence[BaseGeometry]) -> BaseGeometry:
+    """The union of cells that (nearly) partition an area, one pair at a time.
+
+    Not `shapely.union_all`: on cells meeting along edges noded slightly apart (a near
+    coverage), GEOS 3.14's unary union can drop a whole cell. Found on a χ split of a random
+    star field with two holes: three cells of 37.5, 37.2 and 37.2 ha, union_all 74.7 ha, the
+    pairwise union 111.9 ha (the field).
+    """
+    return functools.reduce(shapely.union, cells, Polygon())

@@ -38,6 +38,7 @@ from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
 from planner.altitude import edges_directions, edges_min_altitude
+from planner.coverage import union_cells
 from planner.errors import PlanningError
 from planner.tolerance import ANGLE_EPS, AREA_EPS, EPS, LENGTH_EPS
 
@@ -256,7 +257,7 @@ def _partitions(poly: Polygon, cells: tuple[Polygon, ...]) -> bool:
     tol = AREA_EPS * max(1, len(cells))
     if abs(sum(c.area for c in cells) - poly.area) > tol:
         return False
-    return shapely.union_all(cells).symmetric_difference(poly).area <= tol
+    return union_cells(cells).symmetric_difference(poly).area <= tol
 
 
 def _prepare(poly: Polygon) -> Polygon:

@@ -27,6 +27,7 @@ from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
 from planner.altitude import altitude, ring_edges
+from planner.coverage import union_cells
 from planner.decompose import (
     Decomposition,
     merged,
@@ -386,7 +387,7 @@ class _Search:
             self._poly[comp] = (
                 self.cells[comp[0]]
                 if len(comp) == 1
-                else shapely.union_all([self.cells[i] for i in comp])
+                else union_cells([self.cells[i] for i in comp])
             )
         return self._poly[comp]
 

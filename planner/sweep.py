@@ -34,7 +34,7 @@ import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
-from planner.coverage import lane_footprint, lane_footprints
+from planner.coverage import lane_footprint, lane_footprints, union_cells
 from planner.errors import PlanningError
 from planner.tolerance import AREA_EPS, LENGTH_EPS
 
@@ -967,7 +967,7 @@ def _patch(
     edges. Picking them is a set cover, solved greedily (lazily: gains only shrink).
     """
     cells_arr = np.array(cells, dtype=object)
-    region = polygonal(shapely.intersection(shapely.union_all(cells_arr), field))
+    region = polygonal(shapely.intersection(union_cells(cells), field))
     area = region.area
     if area <= AREA_EPS:
         return lanes

@@ -58,7 +58,6 @@ counts of planned routes, not by time (an explicit time budget is the only excep
 
 from __future__ import annotations
 
-import functools
 import itertools
 import math
 import time
@@ -72,11 +71,11 @@ import numpy as np
 import shapely
 import visilibity as vis
 from shapely.geometry import LineString, Point, Polygon
-from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 from shapely.ops import polylabel
 
 from planner.altitude import edges_min_altitude, min_altitude, ring_edges
+from planner.coverage import union_cells
 from planner.errors import PlanningError
 from planner.path import Pose, path_length
 from planner.plan import PlanOptions, plan_coverage
@@ -725,26 +724,32 @@ def initial_split(
 
 
 def _bisect(piece: Polygon, weights: list[float], theta: float, spacing: float) -> list[Polygon]:
-    """`piece` in len(weights) cells of areas in proportion to them (see `initial_split`)."""
+    """`piece` in len(weights) cells of areas in proportion to them (see `initial_split`).
+
+    The share floor(k/2) : ceil(k/2) by the better chord first; where a piece it leaves cannot
+    be cut further (a notch in the way of both directions), the other direction's chord, then
+    the other shares, the most even first."""
     k = len(weights)
     if k == 1:
         return [piece]
-    k1 = k // 2
-    target = piece.area * sum(weights[:k1]) / sum(weights)
-    best = None
-    for phi in (theta, theta + 0.5 * math.pi):
-        found = _area_cut(piece, target, phi, spacing)
-        if found is not None and (best is None or found[0] < best[0]):
-            best = found
-        if best is not None and best[0] <= _SHARE_SLACK * target:
-            break
-    if best is None:
-        raise PlanningError(
-            f"cannot split a {piece.area / 1e4:.2f} ha piece of the field in two whole cells"
-        )
-    _, below, above = best
-    return _bisect(below, weights[:k1], theta, spacing) + _bisect(
-        above, weights[k1:], theta, spacing
+    for k1 in sorted(range(1, k), key=lambda m: (abs(2 * m - k) + (m != k // 2), m)):
+        target = piece.area * sum(weights[:k1]) / sum(weights)
+        found = []
+        for phi in (theta, theta + 0.5 * math.pi):
+            cut = _area_cut(piece, target, phi, spacing)
+            if cut is not None:
+                found.append(cut)
+                if cut[0] <= _SHARE_SLACK * target:
+                    break
+        for _, below, above in sorted(found, key=lambda c: c[0]):
+            try:
+                return _bisect(below, weights[:k1], theta, spacing) + _bisect(
+                    above, weights[k1:], theta, spacing
+                )
+            except PlanningError:
+                continue
+    raise PlanningError(
+        f"cannot split a {piece.area / 1e4:.2f} ha piece of the field in two whole cells"
     )
 
 
@@ -2036,17 +2041,6 @@ def refine_by_routes(
             search,
             deadline,
         )
-
-
-def union_cells(cells: Sequence[BaseGeometry]) -> BaseGeometry:
-    """The union of cells that (nearly) partition an area, one pair at a time.
-
-    Not `shapely.union_all`: on cells meeting along edges noded slightly apart (a near
-    coverage), GEOS 3.14's unary union can drop a whole cell. Found on a χ split of a random
-    star field with two holes: three cells of 37.5, 37.2 and 37.2 ha, union_all 74.7 ha, the
-    pairwise union 111.9 ha (the field).
-    """
-    return functools.reduce(shapely.union, cells, Polygon())
 
 
 def _union(cells: Sequence[Polygon]) -> Polygon:

@@ -6,7 +6,7 @@ import shapely
 
 from geo.errors import InputError
 from geo.read import load, read_job
-from planner.team import union_cells
+from planner.coverage import union_cells
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 SQUARE = [[7.0, 45.0], [7.01, 45.0], [7.01, 45.01], [7.0, 45.01], [7.0, 45.0]]

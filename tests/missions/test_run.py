@@ -16,8 +16,8 @@ from missions.formats import read_plan_items
 from missions.item import DO_LAND_START, NAV_LAND, NAV_TAKEOFF, NAV_WAYPOINT
 from missions.run import plan_job, write_outputs
 from missions.vehicle import MissionSettings
+from planner.coverage import union_cells
 from planner.plan import PlanOptions
-from planner.team import union_cells
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 FIELDS = ["farm-150ha-u-two-holes", "thesis-comb-holes", "thesis-spiral", "vm25-03"]

@@ -18,7 +18,7 @@ from test_decompose import orthogonal_polygon, star_polygon
 from geo.errors import InputError
 from geo.validate import team_cells
 from planner import team
-from planner.coverage import coverage_fraction
+from planner.coverage import coverage_fraction, union_cells
 from planner.errors import PlanningError
 from planner.plan import PlanOptions
 from planner.progress import reporting
@@ -44,7 +44,6 @@ from planner.team import (
     plan_team,
     refine_by_routes,
     team_split,
-    union_cells,
 )
 
 # Cells partition the field: gaps and overlaps below 0.01 % of its area (the rule).
@@ -203,6 +202,8 @@ def test_drawn_cells_partition_random_fields_or_are_refused(
         assert all(a.equals(b) for a, b in zip(split.cells, cells, strict=True))
 
 
+# found by this test: the 2 : 3 share left a 10 ha L no chord halves; 3 : 2 does
+@example(seed=1000001, n_rects=4, n_holes=0, angle=math.pi / 2, vehicles=5)
 @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     seed=st.integers(0, 2**32 - 1),
