@@ -10,7 +10,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import shapely
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.polygon import orient
 
@@ -24,6 +23,7 @@ from geo.validate import (
     check_ring_simple,
     clean_ring,
     team_cells,
+    union_pieces,
 )
 
 ROLES = ("field", "nofly", "launch", "cell")
@@ -412,7 +412,7 @@ def localize(job: Job, frame: LocalFrame | None = None) -> LocalJob:
         for a in job.cells:
             groups.setdefault(a.feature or a.where, []).append(a)
         heads = [g[0] for g in groups.values()]
-        drawn = [shapely.union_all([_local_polygon(a, frame) for a in g]) for g in groups.values()]
+        drawn = [union_pieces([_local_polygon(a, frame) for a in g]) for g in groups.values()]
         wheres = [a.feature or a.where for a in heads]
         names = [a.name for a in job.fields]
         cells = team_cells(fields, drawn, wheres, frame.to_geo, names)

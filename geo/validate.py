@@ -9,6 +9,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiPolygon, Polygon
+from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 
 from geo.errors import InputError
@@ -138,6 +139,13 @@ def check_polygon(exterior: Polygon, holes: list[Polygon], where: str) -> Polygo
     return poly
 
 
+def union_pieces(polys: Sequence[Polygon]) -> BaseGeometry:
+    """The union of polygons that may meet along edges, one pair at a time: GEOS's unary union
+    can drop a whole polygon of such a near coverage (planner.coverage.union_cells, the same
+    for the planner, which does not import geo)."""
+    return functools.reduce(shapely.union, polys, Polygon())
+
+
 def team_cells(
     fields: Sequence[Polygon],
     drawn: Sequence[Polygon],
@@ -177,7 +185,7 @@ def team_cells(
                 )
             raise InputError(f"{where}: does not overlap the field")
         out.append(pieces)
-    merged = [shapely.union_all(c) for c in out]
+    merged = [union_pieces(c) for c in out]
     for j in range(len(out)):
         for i in range(j):
             shared = merged[i].intersection(merged[j]).area
@@ -186,11 +194,8 @@ def team_cells(
                     f"{wheres[j]}: overlaps {wheres[i]} by {shared / 1e4:.2f} ha of the field "
                     "(cells may share edges, not ground)"
                 )
-    # one difference at a time: GEOS's unary union can drop a cell of a near coverage (see
-    # planner.coverage.union_cells)
-    gap = functools.reduce(
-        shapely.difference, merged, functools.reduce(shapely.union, fields, Polygon())
-    )
+    # one difference at a time, for the reason of `union_pieces`
+    gap = functools.reduce(shapely.difference, merged, union_pieces(fields))
     if gap.area > sliver:
         p = gap.representative_point()
         lon, lat = to_geo(np.array([p.x]), np.array([p.y]))
