@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test fuzz bench clean
 
 # visilibity is an sdist whose build needs SWIG: take swig from PyPI into the venv and build
 # visilibity without build isolation so that it finds it on PATH.
@@ -26,6 +26,14 @@ test: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest
+
+# The property tests on new random fields (`make test` draws the same ones every run), a few
+# rounds; a failure prints the example to add to the test's @example list.
+FUZZ_ROUNDS ?= 5
+fuzz: setup
+	for i in $$(seq $(FUZZ_ROUNDS)); do \
+		$(BIN)/python -m pytest -q -x --hypothesis-profile=fuzz $$(grep -l "@given" -r tests) || exit 1; \
+	done
 
 bench: setup
 	$(BIN)/python tests/bench/bench_planner.py

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Callable, Sequence
 
@@ -21,6 +20,10 @@ MAX_ABS_LAT = 85.0  # beyond this a local plane around the field is not trustwor
 # Drawn team cells may miss or overlap this much of the field (the slivers of drawing shared
 # edges by hand); the team planner accepts partitions to the same tolerance.
 CELL_SLIVER = 1e-4
+# Overlays of drawn cells are snap-rounded to this grid (m): GEOS 3.14.1's floating overlay can
+# return a wrong result without an error (libgeos/geos#1344): it took a drawn cell and the
+# field's rest, two near-identical triangles, to be disjoint. Snap-rounding is its robust mode.
+GRID_M = 1e-6
 
 
 def check_coordinate(lon: float, lat: float, where: str) -> None:
@@ -140,10 +143,9 @@ def check_polygon(exterior: Polygon, holes: list[Polygon], where: str) -> Polygo
 
 
 def union_pieces(polys: Sequence[Polygon]) -> BaseGeometry:
-    """The union of polygons that may meet along edges, one pair at a time: GEOS's unary union
-    can drop a whole polygon of such a near coverage (planner.coverage.union_cells, the same
-    for the planner, which does not import geo)."""
-    return functools.reduce(shapely.union, polys, Polygon())
+    """The union of polygons that may meet along edges, snap-rounded to GRID_M (the planner's
+    `union_cells` does the same for its cells)."""
+    return shapely.union_all(polys, grid_size=GRID_M)
 
 
 def team_cells(
@@ -166,7 +168,7 @@ def team_cells(
         pieces: list[Polygon] = []
         touched = 0.0
         for k, f in enumerate(fields):
-            inside = cell.intersection(f)
+            inside = shapely.intersection(cell, f, grid_size=GRID_M)
             touched += inside.area
             parts = [g for g in shapely.get_parts(inside) if g.area > sliver]
             parts = [g for g in parts if isinstance(g, Polygon)]
@@ -188,14 +190,13 @@ def team_cells(
     merged = [union_pieces(c) for c in out]
     for j in range(len(out)):
         for i in range(j):
-            shared = merged[i].intersection(merged[j]).area
+            shared = shapely.intersection(merged[i], merged[j], grid_size=GRID_M).area
             if shared > sliver:
                 raise InputError(
                     f"{wheres[j]}: overlaps {wheres[i]} by {shared / 1e4:.2f} ha of the field "
                     "(cells may share edges, not ground)"
                 )
-    # one difference at a time, for the reason of `union_pieces`
-    gap = functools.reduce(shapely.difference, merged, union_pieces(fields))
+    gap = shapely.difference(union_pieces(fields), union_pieces(merged), grid_size=GRID_M)
     if gap.area > sliver:
         p = gap.representative_point()
         lon, lat = to_geo(np.array([p.x]), np.array([p.y]))
@@ -209,7 +210,7 @@ def team_cells(
         kept = []
         for piece in pieces:
             if j:
-                rest = functools.reduce(shapely.difference, merged[:j], piece)
+                rest = shapely.difference(piece, union_pieces(merged[:j]), grid_size=GRID_M)
                 piece = max(shapely.get_parts(rest), key=lambda g: g.area)
             kept.append(orient(piece, 1.0))
         cells.append(kept[0] if len(kept) == 1 else MultiPolygon(kept))

@@ -16,7 +16,7 @@ import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
-from planner.tolerance import LENGTH_EPS
+from planner.tolerance import AREA_EPS, LENGTH_EPS
 
 Point = tuple[float, float]
 Lanes = Iterable[Any] | np.ndarray
@@ -93,11 +93,34 @@ def length_over(lanes: Lanes, region: BaseGeometry) -> float:
 
 
 def union_cells(cells: Sequence[BaseGeometry]) -> BaseGeometry:
-    """The union of cells that (nearly) partition an area, one pair at a time.
+    """The union of cells that (nearly) partition an area, one checked pair at a time.
 
-    Not `shapely.union_all`: on cells meeting along edges noded slightly apart (a near
-    coverage), GEOS 3.14's unary union can drop a whole cell. Found on a χ split of a random
-    star field with two holes: three cells of 37.5, 37.2 and 37.2 ha, union_all 74.7 ha, the
-    pairwise union 111.9 ha (the field).
+    GEOS 3.14.1's floating overlay can return a wrong union without an error
+    (libgeos/geos#1344): on cells meeting along edges noded slightly apart (a near coverage)
+    it dropped a whole cell. Found on χ splits of random star fields: three cells of 37.5, 37.2
+    and 37.2 ha whose `union_all` is 74.7 ha; five cells of 140.1 ha whose pairwise union is
+    111.9 ha. So each pair's union is checked (`_holds`) and, if wrong, made again with
+    snap-rounding on the LENGTH_EPS grid, the overlay GEOS documents as fully robust.
     """
-    return functools.reduce(shapely.union, cells, Polygon())
+    return functools.reduce(_union_pair, cells, Polygon())
+
+
+def _union_pair(a: BaseGeometry, b: BaseGeometry) -> BaseGeometry:
+    """a ∪ b, checked; snap-rounded where the floating overlay got it wrong."""
+    out = shapely.union(a, b)
+    if _holds(out, a, b, 0.0):
+        return out
+    out = shapely.union(a, b, grid_size=LENGTH_EPS)
+    if _holds(out, a, b, LENGTH_EPS):
+        return out
+    raise RuntimeError(f"GEOS {shapely.geos_version_string} could not unite two cells")
+
+
+def _holds(union: BaseGeometry, a: BaseGeometry, b: BaseGeometry, reach: float) -> bool:
+    """Whether `union` can be a ∪ b: no larger than both, and holding (to `reach`) a point
+    inside every part of either that has area."""
+    if union.area > a.area + b.area + AREA_EPS:
+        return False
+    parts = [g for g in (*shapely.get_parts(a), *shapely.get_parts(b)) if g.area > AREA_EPS]
+    inner = shapely.point_on_surface(np.array(parts, dtype=object))
+    return bool(shapely.dwithin(union, inner, reach).all())

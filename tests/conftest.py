@@ -5,9 +5,17 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import pytest
+from hypothesis import settings
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.mission_raw import MissionRaw
 from pymavlink.dialects.v20 import common as mavlink2
+
+# The property tests draw the same random fields on every run (derandomized, no example
+# database): a run on a clean checkout is reproducible, and CI fails only on a change.
+# `make fuzz` draws new ones (pytest --hypothesis-profile=fuzz).
+settings.register_profile("ci", derandomize=True, database=None)
+settings.register_profile("fuzz", derandomize=False, database=None, print_blob=True)
+settings.load_profile("ci")
 
 
 @pytest.fixture(scope="session")

@@ -164,6 +164,9 @@ def test_initial_split_partitions_random_star_fields(
     assert_partition(poly, cells, vehicles)
 
 
+# found by this test in CI: the floating overlay took the field's rest and the second strip,
+# two near-identical triangles, to be disjoint (libgeos/geos#1344)
+@example(seed=5, n=5, n_holes=0, cuts=[0.25], angle=2.3140259834834764)
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     seed=st.integers(0, 2**32 - 1),
@@ -253,6 +256,8 @@ def starts_around(poly: Polygon, n: int, seed: int) -> list[tuple[float, float]]
 @example(seed=172, n=11, n_holes=3, vehicles=3, search="dfs")
 # found by this test: GEOS's unary union dropped a whole cell of this split (`union_cells`)
 @example(seed=66674, n=14, n_holes=2, vehicles=3, search="dfs")
+# found by this test in CI: a pairwise union dropped a whole cell (libgeos/geos#1344)
+@example(seed=284387, n=7, n_holes=2, vehicles=5, search="dfs")
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     seed=st.integers(0, 2**32 - 1),
