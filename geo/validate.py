@@ -166,10 +166,8 @@ def team_cells(
     out: list[list[Polygon]] = []
     for cell, where in zip(drawn, wheres, strict=True):
         pieces: list[Polygon] = []
-        touched = 0.0
         for k, f in enumerate(fields):
             inside = shapely.intersection(cell, f, grid_size=GRID_M)
-            touched += inside.area
             parts = [g for g in shapely.get_parts(inside) if g.area > sliver]
             parts = [g for g in parts if isinstance(g, Polygon)]
             if len(parts) > 1:
@@ -180,6 +178,8 @@ def team_cells(
                 )
             pieces += parts
         if not pieces:
+            # unsnapped, for the message: a strip thinner than the grid is still a sliver
+            touched = sum(shapely.intersection(cell, f).area for f in fields)
             if touched > 0.0:
                 raise InputError(
                     f"{where}: covers only {touched:.0f} m² of the field, a sliver (draw it "

@@ -52,6 +52,7 @@ from missions.errors import MissionError
 from missions.geometry import (
     POSE_TOL_M,
     POSE_TOL_RAD,
+    landing_orbit,
     leading_straight,
     path_end_pose,
     path_start_pose,
@@ -480,7 +481,7 @@ def build_sorties(
             if reach is not None and upto[0] > reach:
                 break  # flying on only adds to it
             tail = b.tail(j)
-            fits = reach is None or _finish(*upto, tail, b.launch) <= reach
+            fits = reach is None or _finish(*upto, tail, b.launch, settings.altitude_m) <= reach
             if len(body) + len(closing) + len(tail) <= cap and fits:
                 best = j
             more = b.transect(j, j == i, False)
@@ -493,7 +494,7 @@ def build_sorties(
                     f"max_items = {cap} is too small: transect {i} alone needs {len(alone)} "
                     "items with its takeoff and landing"
                 )
-            need = _finish(0.0, b.launch[:2], alone, b.launch) / settings.airspeed_ms
+            need = _finish(0.0, b.launch[:2], alone, b.launch, 0.0) / settings.airspeed_ms
             raise MissionError(
                 f"the endurance ({settings.endurance_s / 60:.1f} min) is too short: transect "
                 f"{i} alone needs {need / 60:.1f} min of flight with its takeoff and landing"
@@ -512,9 +513,15 @@ def _walk(length: float, at: Point, entries: Sequence[_Entry]) -> tuple[float, P
     return length, at
 
 
-def _finish(length: float, at: Point, tail: Sequence[_Entry], launch: Pose) -> float:
-    """Length of the whole sortie, from a path so far and its tail: `flown_length` of its
-    items, made as the sortie grows."""
+def _finish(length: float, at: Point, tail: Sequence[_Entry], launch: Pose, alt: float) -> float:
+    """Length of the whole sortie, from a path so far at altitude `alt` and its tail:
+    `flown_length` of its items, made as the sortie grows."""
+    places = [e for e in tail if e.xy is not None]
+    for k, e in enumerate(places):
+        if e.command == NAV_LOITER_TO_ALT and k + 1 < len(places):
+            before = places[k - 1].alt if k else alt
+            land = places[k + 1].xy if places[k + 1].command == NAV_LAND else None
+            length += landing_orbit(e.xy, abs(e.params[1]), before - e.alt, land, e.alt)
     length, at = _walk(length, at, tail)
     if tail and tail[-1].command == NAV_RETURN_TO_LAUNCH:
         length += math.hypot(launch[0] - at[0], launch[1] - at[1])

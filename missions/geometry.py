@@ -21,7 +21,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from geo.frame import LocalFrame
-from missions.item import DO_SET_CAM_TRIGG_DIST, NAV_RETURN_TO_LAUNCH, MissionItem
+from missions.item import (
+    DO_SET_CAM_TRIGG_DIST,
+    NAV_LAND,
+    NAV_LOITER_TO_ALT,
+    NAV_RETURN_TO_LAUNCH,
+    MissionItem,
+)
 from planner.path import Arc, Point, Pose, Segment, Straight
 from planner.tolerance import ANGLE_EPS, LENGTH_EPS
 
@@ -302,13 +308,52 @@ def imaging_in_fillets(
 
 
 def flown_length(items: Sequence[MissionItem], frame: LocalFrame, launch: Pose) -> float:
-    """Path a mission flies: from the launch point through its positional items, and back to
-    the launch point after a return to launch (the loiter of a landing orbit not counted)."""
+    """Path a mission flies: from the launch point through its positional items, with the
+    landing orbit's descent (`landing_orbit`), and back to the launch point after a return to
+    launch."""
     pts, _ = mission_polyline(items, frame)
     xy = [np.asarray([launch[:2]], dtype=float), pts]
     if items and items[-1].command == NAV_RETURN_TO_LAUNCH:
         xy.append(np.asarray([launch[:2]], dtype=float))
-    return float(np.hypot(*np.diff(np.vstack(xy), axis=0).T).sum())
+    length = float(np.hypot(*np.diff(np.vstack(xy), axis=0).T).sum())
+    places = [it for it in items if it.positional]
+    for k, it in enumerate(places):
+        if it.command == NAV_LOITER_TO_ALT and 0 < k < len(places) - 1:
+            x, y = frame.to_local(
+                np.array([p.lon for p in places[k - 1 : k + 2]]),
+                np.array([p.lat for p in places[k - 1 : k + 2]]),
+            )
+            orbit = landing_orbit(
+                (float(x[1]), float(y[1])),
+                abs(it.params[1]),
+                places[k - 1].alt - it.alt,
+                (float(x[2]), float(y[2])) if places[k + 1].command == NAV_LAND else None,
+                it.alt,
+            )
+            length += orbit
+    return length
+
+
+def landing_orbit(
+    centre: Point, radius: float, descent: float, land: Point | None, approach_alt: float
+) -> float:
+    """What a landing orbit adds to the straight path through its centre: PX4 orbits while
+    it descends to the approach altitude, counted here at the final glide's slope (shallower
+    than PX4's default sink of 5 m/s at survey airspeeds, so never short), then up to one more
+    orbit until it heads for the land point (NAV_LOITER_TO_ALT param1 = 1).
+
+    The glide slope is read off the pattern: the glide runs from the orbit's tangent exit to
+    the land point, sqrt(|C - P|^2 - r^2) long, and descends `approach_alt` over it.
+    """
+    if radius <= 0.0:
+        return 0.0
+    orbit = 2.0 * math.pi * radius
+    if land is None or abs(descent) < LENGTH_EPS:
+        return orbit
+    glide = math.sqrt(max(0.0, math.dist(centre, land) ** 2 - radius**2))
+    if glide < LENGTH_EPS or approach_alt <= 0.0:
+        return orbit
+    return orbit + abs(descent) * glide / approach_alt
 
 
 def mission_polyline(

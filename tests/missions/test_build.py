@@ -560,6 +560,23 @@ def test_sorties_split_within_the_endurance(end: str) -> None:
         assert _flown(items) > s.sortie_reach_m
 
 
+def test_flown_length_counts_the_landing_orbit_by_hand() -> None:
+    # 120 m transit, 80 m orbit down to 30 m, 5 degree glide: the descent is flown on the
+    # orbit at the glide's slope, 90 / tan 5° = 1028.7 m, plus one orbit (2π 80 = 502.7 m)
+    # until PX4 heads for the land point.
+    s = settings(altitude_m=120.0)
+    items = build_mission(make_route(), FRAME, s, LAUNCH)
+    pts, _ = polyline(items)
+    straight = float(np.hypot(*np.diff(np.vstack([[LAUNCH[:2]], pts]), axis=0).T).sum())
+    orbit = 2 * math.pi * 80.0 + 90.0 / math.tan(math.radians(5.0))
+    assert _flown(items) - straight == pytest.approx(orbit, abs=0.01)
+    # an RTL mission has no orbit: back to launch in a straight line
+    rtl = build_mission(make_route(), FRAME, settings(altitude_m=120.0, end="rtl"), LAUNCH)
+    pts, _ = polyline(rtl)
+    there = np.vstack([[LAUNCH[:2]], pts, [LAUNCH[:2]]])
+    assert _flown(rtl) == pytest.approx(float(np.hypot(*np.diff(there, axis=0).T).sum()))
+
+
 def test_endurance_too_short_for_one_transect() -> None:
     with pytest.raises(MissionError, match=r"the endurance \(1\.0 min\) is too short: transect 0"):
         build_sorties(make_route(), FRAME, settings(endurance_s=60.0), LAUNCH)

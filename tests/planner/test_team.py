@@ -167,6 +167,7 @@ def test_initial_split_partitions_random_star_fields(
 # found by this test in CI: the floating overlay took the field's rest and the second strip,
 # two near-identical triangles, to be disjoint (libgeos/geos#1344)
 @example(seed=5, n=5, n_holes=0, cuts=[0.25], angle=2.3140259834834764)
+@example(seed=0, n=5, n_holes=0, cuts=[0.0, 4.912416708786957e-12], angle=0.0)
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     seed=st.integers(0, 2**32 - 1),
