@@ -236,13 +236,6 @@ def _settings_from(
     endurance = pick(
         "endurance_min", (args.endurance, "--endurance"), (veh and veh.endurance_min, vsrc)
     )
-    landing = None
-    if args.landing:
-        lat, lon, hd = _latlon(args.landing, "--landing", True)
-        if hd is None:
-            raise InputError(f"--landing '{args.landing}': give LAT,LON,HEADING")
-        x, y = job.frame.to_local([lon], [lat])
-        landing = (float(x[0]), float(y[0]), math.radians(90.0 - hd))
     settings = MissionSettings(
         altitude_m=altitude,
         transit_altitude_m=args.transit_altitude,
@@ -254,7 +247,6 @@ def _settings_from(
         glide_slope_deg=args.glide_slope,
         photos_in_turns=args.photos_in_turns,
         max_items=args.max_items,
-        landing=landing,
         endurance_s=None if endurance is None else endurance * 60.0,
     )
     options = PlanOptions(
@@ -286,6 +278,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
         lat, lon, hd = _latlon(text, "--launch", True)
         x, y = job.frame.to_local([lon], [lat])
         launches.append((float(x[0]), float(y[0]), None if hd is None else math.radians(90.0 - hd)))
+    landings = []
+    for text in args.landing:
+        lat, lon, hd = _latlon(text, "--landing", True)
+        if hd is None:
+            raise InputError(f"--landing '{text}': give LAT,LON,HEADING")
+        x, y = job.frame.to_local([lon], [lat])
+        landings.append((float(x[0]), float(y[0]), math.radians(90.0 - hd)))
     bars = _Bars(["planning"], sys.stderr.isatty() and not args.quiet)
     with reporting(lambda *state: bars("planning", *state)):
         try:
@@ -297,6 +296,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 vehicles=vehicles,
                 reopt=not args.no_reopt,
                 altitude_step_m=args.altitude_step,
+                landings=landings,
             )
             info = write_outputs(plan, args.output, used, preview=not args.no_preview)
         finally:
@@ -500,6 +500,17 @@ def _print_summary(info: dict, out: str) -> None:
                 f"all vehicles at {info['vehicles'][0]['altitude_m']:g} m: their transits may "
                 "cross (--altitude-step M stacks them)"
             )
+        points: dict[tuple, list[str]] = {}
+        for v in info["vehicles"]:
+            if v["landing"] is not None:
+                points.setdefault((v["landing"]["lat"], v["landing"]["lon"]), []).append(v["id"])
+        for (lat, lon), ids in points.items():
+            if len(ids) > 1:
+                print(
+                    f"vehicles {', '.join(map(str, ids))} land at one point ({lat:.6f}, "
+                    f"{lon:.6f}) on one orbit: land them one after another, or give a --landing "
+                    "per vehicle"
+                )
     print(f"written to {out}/")
 
 
@@ -808,7 +819,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument(
         "--landing",
         metavar="LAT,LON,HEADING",
-        help="landing point and direction (default: the launch point, into the launch heading)",
+        action="append",
+        default=[],
+        help="landing point and direction (default: the vehicle's launch point, into its launch "
+        "heading); once for every vehicle, or repeat once per vehicle",
     )
     g.add_argument(
         "--glide-slope", type=_positive, default=5.0, metavar="DEG", help="final approach"

@@ -6,7 +6,7 @@ import json
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +19,7 @@ from missions.check import check_missions, photo_count
 from missions.errors import MissionError
 from missions.formats import plan_geojson, plan_kml, write_plan, write_waypoints
 from missions.geometry import flown_length, imaging_spans, mission_polyline, span_polyline
-from missions.item import MissionItem
+from missions.item import NAV_LAND, MissionItem
 from missions.preview import render_png
 from missions.vehicle import MissionSettings
 from planner.coverage import union_cells
@@ -104,6 +104,7 @@ def plan_job(
     vehicles: int = 1,
     reopt: bool = True,
     altitude_step_m: float = 0.0,
+    landings: Sequence[Pose] = (),
 ) -> JobPlan:
     """Plan the job: routes, missions and the project's own checks of them.
 
@@ -116,6 +117,9 @@ def plan_job(
     (`MissionSettings.raised`), so that no two cross at one altitude; lanes and photos stay
     those of the lowest (higher vehicles image wider, with more overlap).
 
+    `landings` (local poses) replace the settings' landing point: one for every vehicle, or one
+    per vehicle in order.
+
     Each vehicle's route is flown in sorties (`build_sorties`) within the settings' item limit
     and endurance; a transect that cannot be flown alone within them is refused (MissionError,
     naming the vehicle).
@@ -127,8 +131,17 @@ def plan_job(
             f"vehicle{'s' if vehicles > 1 else ''}: one cell per vehicle "
             f"(--vehicles {len(job.cells)})"
         )
+    if len(landings) not in (0, 1, vehicles):
+        raise MissionError(
+            f"{len(landings)} landing points for {vehicles} vehicle{'s' if vehicles > 1 else ''}: "
+            "give one for all of them or one per vehicle"
+        )
     resolved = resolve_launches(job, launches, vehicles)
     stacked = [settings.raised(k * altitude_step_m) for k in range(vehicles)]
+    if landings:
+        stacked = [
+            replace(s, landing=landings[min(k, len(landings) - 1)]) for k, s in enumerate(stacked)
+        ]
     centroid = unary_union(list(job.fields)).centroid
     starts = [takeoff_pose(launch, s) for (launch, _), s in zip(resolved, stacked, strict=True)]
     ends = [
@@ -273,6 +286,12 @@ def _fields_team(
     return routes, Coverage(tuple(cells), (), msa), owners, team
 
 
+def _landing(items: Sequence[MissionItem]) -> dict | None:
+    """Where a mission lands (lat, lon of its NAV_LAND), or None for a return to launch."""
+    land = [it for it in items if it.command == NAV_LAND]
+    return {"lat": round(land[-1].lat, 7), "lon": round(land[-1].lon, 7)} if land else None
+
+
 def summary(plan: JobPlan, used: dict | None = None) -> dict:
     """summary.json: the job's figures and one entry per vehicle."""
     settings, opts = plan.settings, plan.options
@@ -302,6 +321,7 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
                     for f, m, t in zip(files, checked, times, strict=True)
                 ],
                 "launch": {"source": v.launch_source},
+                "landing": _landing(v.sorties[0]),
                 "altitude_m": round(v.altitude_m, 2),
                 "transects": len(v.route.transects),
                 "turns": max(0, len(v.route.transects) - 1),

@@ -4,6 +4,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 DATA = Path(__file__).resolve().parent / "data"
 EXE = Path(sys.executable).with_name("swathwing")
 
@@ -91,6 +93,11 @@ BAD_PLAN = {
     "unknown camera": (["--camera", "nikon-z9"], "nikon-z9"),
     "gsd without camera": (["--gsd", "2"], "need --camera"),
     "bad launch": (["--launch", "95,7"], "latitude 95 is out of range"),
+    "landing without heading": (["--landing", "-0.5,36.8"], "give LAT,LON,HEADING"),
+    "two landings, one vehicle": (
+        ["--landing", "-0.5,36.8,0", "--landing", "-0.5,36.81,0"],
+        "2 landing points for 1 vehicle: give one for all of them or one per vehicle",
+    ),
     "launch text": (["--launch", "north"], "expected LAT,LON[,HEADING]"),
     "too few items": (["--max-items", "5"], "max_items = 5 is too small"),
     "zero vehicles": (["--vehicles", "0"], "argument --vehicles: must be an integer >= 1"),
@@ -210,6 +217,30 @@ def test_plan_prints_a_table_per_vehicle_and_team_figures(tmp_path):
     assert f"balance {info['balance']:.3f}" in r.stdout
     assert info["split"]["makespan_m"] <= info["initial"]["makespan_m"] + 1e-6
     assert info["bridge_m"] == 0.0  # a team cell's lanes never bridge a neighbour's cell
+    # one launch point: both land there, on one orbit, and the operator is told
+    assert info["vehicles"][0]["landing"] == info["vehicles"][1]["landing"]
+    assert "vehicles 1, 2 land at one point" in r.stdout
+
+
+def test_a_landing_point_per_vehicle(tmp_path):
+    given = [(52.0955, 5.5925, 90.0), (52.0955, 5.6080, 270.0)]
+    r = run(
+        "plan",
+        DATA / "farm-60ha-convex.geojson",
+        "-o",
+        tmp_path,
+        "--vehicles",
+        "2",
+        *(a for lat, lon, hd in given for a in ("--landing", f"{lat},{lon},{hd}")),
+    )
+    assert r.returncode == 0, r.stderr
+    assert "land at one point" not in r.stdout
+    info = json.loads((tmp_path / "summary.json").read_text())
+    for v, (lat, lon, _) in zip(info["vehicles"], given, strict=True):
+        assert v["landing"] == {"lat": lat, "lon": lon}
+        plan = json.loads((tmp_path / v["plan"]).read_text())
+        land = [it for it in plan["mission"]["items"] if it["command"] == 21]
+        assert len(land) == 1 and land[0]["params"][4:6] == pytest.approx([lat, lon], abs=1e-7)
 
 
 def test_every_subcommand_help_has_examples_that_parse():
