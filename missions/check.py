@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+import shapely
 from shapely import LineString, Polygon
 from shapely.ops import unary_union
 
@@ -17,6 +18,7 @@ from missions.geometry import (
     span_polyline,
 )
 from missions.item import DO_SET_CAM_TRIGG_DIST, NAV_LAND, NAV_TAKEOFF, MissionItem
+from planner.tolerance import LENGTH_EPS
 
 
 def check_missions(
@@ -62,7 +64,14 @@ def check_missions(
                 "curved_imaging_legs": len(imaging_in_fillets(pts, spans, radius)),
             }
         )
-    covered = unary_union(footprints).intersection(area).area if footprints else 0.0
+    # snap-rounded: GEOS 3.14.1's floating overlay can return a wrong union (libgeos/geos#1344)
+    covered = (
+        shapely.intersection(
+            shapely.union_all(footprints, grid_size=LENGTH_EPS), area, grid_size=LENGTH_EPS
+        ).area
+        if footprints
+        else 0.0
+    )
     return {
         "coverage_fraction": covered / area.area,
         "hole_imaging_m": hole_m,
