@@ -33,6 +33,9 @@ def check_missions(
 ) -> dict:
     """Coverage, imaging over holes, no-fly intrusion, fillets and landing of every mission.
 
+    Where no-fly zones cover part of the fields, the report adds that part
+    (`nofly_field_fraction`) and the coverage of the rest (`coverage_outside_nofly_fraction`).
+
     The camera is modelled as PX4 executes it: items after waypoint k take effect `switch`
     metres before k (the per-leg model of DESIGN.md).
     """
@@ -65,26 +68,38 @@ def check_missions(
             }
         )
     # snap-rounded: GEOS 3.14.1's floating overlay can return a wrong union (libgeos/geos#1344)
-    covered = (
-        shapely.intersection(
-            shapely.union_all(footprints, grid_size=LENGTH_EPS), area, grid_size=LENGTH_EPS
-        ).area
-        if footprints
-        else 0.0
-    )
-    return {
-        "coverage_fraction": covered / area.area,
+    imaged = shapely.union_all(footprints, grid_size=LENGTH_EPS) if footprints else Polygon()
+    out = {
+        "coverage_fraction": shapely.intersection(imaged, area, grid_size=LENGTH_EPS).area
+        / area.area,
         "hole_imaging_m": hole_m,
         "nofly_m": nofly_m,
         "missions": per,
     }
+    # ground under a no-fly zone cannot be imaged from lanes that never enter it
+    outside = area.difference(zones) if zones is not None else area
+    if outside.area < area.area - 1e-6 * area.area:
+        out["nofly_field_fraction"] = 1.0 - outside.area / area.area
+        out["coverage_outside_nofly_fraction"] = (
+            shapely.intersection(imaged, outside, grid_size=LENGTH_EPS).area / outside.area
+            if outside.area > 0.0
+            else 1.0
+        )
+    return out
+
+
+class CheckFailed(RuntimeError):
+    """Planned missions break the rules of the project's own checks: a planner fault, never
+    written out."""
 
 
 def violations(report: dict, min_coverage: float = 0.995, landing: bool = True) -> list[str]:
     """The rules a checked set of missions breaks, as short sentences (empty: all pass)."""
     out = []
-    if report["coverage_fraction"] < min_coverage:
-        out.append(f"coverage {report['coverage_fraction']:.4f} < {min_coverage}")
+    # of the field outside the no-fly zones, where those cover part of it
+    coverage = report.get("coverage_outside_nofly_fraction", report["coverage_fraction"])
+    if coverage < min_coverage:
+        out.append(f"coverage {coverage:.4f} < {min_coverage}")
     if report["hole_imaging_m"] > 0.5:
         out.append(f"{report['hole_imaging_m']:.1f} m imaged over holes")
     if report["nofly_m"] > 0.0:

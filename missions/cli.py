@@ -20,6 +20,7 @@ from geo.read import load
 from geo.validate import check_coordinate
 from missions.atomic import write_text_atomic
 from missions.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP, PRESETS
+from missions.check import CheckFailed, violations
 from missions.errors import MissionError
 from missions.formats import (
     plan_geojson,
@@ -298,6 +299,17 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 altitude_step_m=args.altitude_step,
                 landings=landings,
             )
+            # where no-fly zones cover part of the field, lanes stop short of them (lead-ins,
+            # run-outs, turns): that coverage is reported, not held to the rule
+            partial = "nofly_field_fraction" in plan.check
+            broken = violations(
+                plan.check, min_coverage=0.0 if partial else 0.995, landing=settings.end == "land"
+            )
+            if broken:
+                raise CheckFailed(
+                    f"the missions break the rules of swathwing's own checks ({'; '.join(broken)})"
+                    ": nothing written; please report the field"
+                )
             info = write_outputs(plan, args.output, used, preview=not args.no_preview)
         finally:
             bars.clear()
@@ -475,6 +487,12 @@ def _print_summary(info: dict, out: str) -> None:
         f"coverage {100 * info['coverage_fraction']:.2f} %, "
         f"planned in {info['runtime_s']:.2f} s"
     )
+    if "nofly_field_fraction" in info:
+        print(
+            f"no-fly zones cover {100 * info['nofly_field_fraction']:.2f} % of the field (not "
+            f"imaged); coverage of the rest {100 * info['coverage_outside_nofly_fraction']:.2f} % "
+            "(lanes stop short of the zones by their lead-in, run-out and turn)"
+        )
     print()
     print(_table(info))
     for v in info["vehicles"]:

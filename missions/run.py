@@ -366,6 +366,11 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
         "cells": len(plan.cover.cells),
         "sum_min_altitude_m": round(plan.cover.msa, 1),
         "coverage_fraction": round(plan.check["coverage_fraction"], 5),
+        **{
+            k: round(plan.check[k], 5)
+            for k in ("nofly_field_fraction", "coverage_outside_nofly_fraction")
+            if k in plan.check
+        },
         "hole_imaging_m": round(plan.check["hole_imaging_m"], 2),
         "nofly_m": round(plan.check["nofly_m"], 2),
         "runtime_s": round(plan.runtime_s, 3),

@@ -146,6 +146,9 @@ _DISTINCT = 2e-3
 # A shorter longest route by less than this fraction is within the tour heuristic's own noise:
 # such a split is taken only if it is also no less even.
 _MEANINGFUL = 0.01
+# A cut's pieces make up the ground cut to this fraction (rounding: at most 5e-9 over the team
+# tests); more, and an overlay lost or made ground.
+_CONSERVED = 1e-6
 
 
 def _gain(cost: float) -> float:
@@ -572,6 +575,8 @@ class _Cutter:
             if piece.is_empty or piece.area <= AREA_EPS:
                 return None
             pieces.append(piece)
+        if not _conserves(pieces[0].area + pieces[1].area, self.poly.area):
+            return None  # an overlay lost or made ground (libgeos/geos#1344)
         return pieces[0], pieces[1]
 
     def line_chords(self, normal: np.ndarray, t: float) -> list[tuple[float, float, np.ndarray]]:
@@ -673,6 +678,11 @@ class _Cutter:
         ) % (2.0 * math.pi)
         base = math.atan2(d_next[1], d_next[0]) + phi / 2.0
         return np.array([math.cos(base), math.sin(base)])
+
+
+def _conserves(area: float, whole: float) -> bool:
+    """Whether pieces of `area` in all make up ground of area `whole` (to rounding)."""
+    return abs(area - whole) <= _CONSERVED * whole + AREA_EPS
 
 
 def _drop_straight(xy: np.ndarray) -> np.ndarray:
@@ -952,14 +962,17 @@ class _Team:
     def _union(self, i: int, j: int) -> tuple[Polygon, list[int]] | None:
         """The union of cells i and j (one polygon) and the indices of its holes that are
         other cells (obstacles), or None."""
-        u = shapely.union(self.cells[i], self.cells[j])
+        a, b = self.cells[i], self.cells[j]
+        u = shapely.union(a, b)
         parts = [g for g in shapely.get_parts(u) if g.area > AREA_EPS]
-        if len(parts) > 1:
+        if len(parts) > 1 or not _conserves(u.area, a.area + b.area):
             # Cut ends inserted on one side of a shared edge leave T-junctions whose rounding
-            # can keep the two cells apart by a hair: unite them on a 1 µm grid instead.
-            u = shapely.union(self.cells[i], self.cells[j], grid_size=LENGTH_EPS)
+            # can keep the two cells apart by a hair: unite them on a 1 µm grid instead. Also
+            # where the floating overlay lost ground (libgeos/geos#1344 dropped a whole cell:
+            # its neighbour alone was then re-cut as the pair, and the field lost the cell).
+            u = shapely.union(a, b, grid_size=LENGTH_EPS)
             parts = [g for g in shapely.get_parts(u) if g.area > AREA_EPS]
-        if len(parts) != 1:
+        if len(parts) != 1 or not _conserves(parts[0].area, a.area + b.area):
             return None
         # Rounding at T-junctions can leave specks of holes between the two cells (filled) and
         # spikes where their shared edge meets the outline (cut off).
@@ -1070,6 +1083,8 @@ class _Team:
                 if piece is None:
                     return None
                 pieces.append(piece)
+            if not _conserves(pieces[0].area + pieces[1].area, union.area):
+                return None  # an overlay lost or made ground (libgeos/geos#1344)
             return pieces[0], pieces[1]
 
         def stair(t0: float, t1: float, x: float, left: bool) -> np.ndarray:

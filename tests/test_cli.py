@@ -164,6 +164,62 @@ def _plan_in_process(args, capsys, monkeypatch, tty):
     return status, capsys.readouterr()
 
 
+def test_missions_that_break_the_checks_are_not_written(tmp_path, capsys, monkeypatch):
+    # a planner fault (as the GEOS union that lost a team cell: 54 % coverage) is refused on
+    # one line, exit 1, nothing written, rather than flown
+    import missions.run as run_module
+
+    real = run_module.check_missions
+
+    def short(*args, **kwargs):
+        report = real(*args, **kwargs)
+        return {**report, "coverage_fraction": 0.5363}
+
+    monkeypatch.setattr(run_module, "check_missions", short)
+    out = tmp_path / "out"
+    status, got = _plan_in_process(
+        [DATA / "thesis-spiral.geojson", "-o", out], capsys, monkeypatch, False
+    )
+    assert status == 1
+    assert got.err.count("\n") == 1 and "coverage 0.5363 < 0.995" in got.err
+    assert "nothing written" in got.err and not out.exists()
+
+
+def test_a_nofly_zone_over_part_of_the_field(tmp_path):
+    # ground under a no-fly zone is not imaged, nor what lanes stopping short of it leave; the
+    # plan is written and says so
+    field = [[7.0, 45.0], [7.01, 45.0], [7.01, 45.006], [7.0, 45.006], [7.0, 45.0]]
+    zone = [[7.008, 44.999], [7.012, 44.999], [7.012, 45.002], [7.008, 45.002], [7.008, 44.999]]
+    features = [
+        {"properties": {"role": "field"}, "coords": field},
+        {"properties": {"role": "nofly"}, "coords": zone},
+    ]
+    path = tmp_path / "f.geojson"
+    path.write_text(
+        json.dumps(
+            {
+                "type": "FeatureCollection",
+                "features": [
+                    {
+                        "type": "Feature",
+                        "properties": f["properties"],
+                        "geometry": {"type": "Polygon", "coordinates": [f["coords"]]},
+                    }
+                    for f in features
+                ],
+            }
+        )
+    )
+    r = run("plan", path, "-o", tmp_path / "out", "--spacing", "40", "--turn-radius", "30")
+    assert r.returncode == 0, r.stderr
+    info = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert 0.066 < info["nofly_field_fraction"] < 0.067  # 0.002 x 0.002 of 0.01 x 0.006 degrees
+    assert info["coverage_fraction"] < info["coverage_outside_nofly_fraction"]
+    assert info["coverage_outside_nofly_fraction"] > 0.95
+    assert info["nofly_m"] == 0.0
+    assert "no-fly zones cover 6.6" in r.stdout
+
+
 def test_plan_progress_line_only_on_a_terminal_and_not_with_quiet(tmp_path, capsys, monkeypatch):
     field = DATA / "thesis-spiral.geojson"
     status, out = _plan_in_process([field, "-o", tmp_path / "a"], capsys, monkeypatch, True)

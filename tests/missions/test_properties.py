@@ -24,6 +24,9 @@ from tests.planner.test_decompose import orthogonal_polygon, star_polygon
 
 
 @example(seed=600, shape="orthogonal", holes=2, vehicles=2)
+# found by `make fuzz`: the floating union of a pair dropped one cell, whose neighbour alone
+# was re-cut as the pair: the team flew 54 % of the field (libgeos/geos#1344)
+@example(seed=259, shape="star", holes=2, vehicles=2)
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     seed=st.integers(0, 10_000),

@@ -206,8 +206,9 @@ def test_the_layout_with_a_worker_is_the_layout_in_turn(name, monkeypatch):
         assert not any(job.exception() for job in side_jobs if not job.cancelled())
         names = [name for name, _ in jobs[:made]]
         # the minimum-altitude partitions, the partitions along the main directions and the
-        # single directions' sweeps
-        assert names[0] == "minimum_altitude_partitions" and names.count("_take_front") == 2
+        # single directions' sweeps (none shared where this process swept all but one while
+        # the worker found the partitions: timing)
+        assert names[0] == "minimum_altitude_partitions" and 1 <= names.count("_take_front") <= 2
         # a partition searched in the worker, its counts taken here
         searched = [job for name, job in jobs[:made] if name == "_partition_counts"]
         assert any(not job.cancelled() and job.result() for job in searched)
