@@ -299,8 +299,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 altitude_step_m=args.altitude_step,
                 landings=landings,
             )
-            # where no-fly zones cover part of the field, lanes stop short of them (lead-ins,
-            # run-outs, turns): that coverage is reported, not held to the rule
+            # where no-fly zones cover part of the field, lanes stop short of them (run-outs,
+            # turns) and patches do what they can: that coverage is reported, not held to the
+            # rule
             partial = "nofly_field_fraction" in plan.check
             broken = violations(
                 plan.check, min_coverage=0.0 if partial else 0.995, landing=settings.end == "land"
@@ -490,8 +491,7 @@ def _print_summary(info: dict, out: str) -> None:
     if "nofly_field_fraction" in info:
         print(
             f"no-fly zones cover {100 * info['nofly_field_fraction']:.2f} % of the field (not "
-            f"imaged); coverage of the rest {100 * info['coverage_outside_nofly_fraction']:.2f} % "
-            "(lanes stop short of the zones by their lead-in, run-out and turn)"
+            f"imaged); coverage of the rest {100 * info['coverage_outside_nofly_fraction']:.2f} %"
         )
     print()
     print(_table(info))

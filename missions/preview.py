@@ -278,7 +278,16 @@ def vehicle_rows(info: dict) -> list[tuple[str, list[str]]]:
 def _checks(info: dict) -> list[tuple[bool, str]]:
     out = []
     cov = info.get("coverage_fraction")
-    if cov is not None:
+    rest = info.get("coverage_outside_nofly_fraction")
+    if rest is not None:
+        # the ground under no-fly zones cannot be imaged: the rule holds for the rest
+        out.append(
+            (
+                rest >= COVERAGE_TARGET,
+                f"coverage {100 * rest:.2f} % off no-fly (≥ {100 * COVERAGE_TARGET:g} %)",
+            )
+        )
+    elif cov is not None:
         out.append(
             (cov >= COVERAGE_TARGET, f"coverage {100 * cov:.2f} % (≥ {100 * COVERAGE_TARGET:g} %)")
         )

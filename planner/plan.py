@@ -353,11 +353,13 @@ def plan_coverage(
     # a lane end facing a zone needs its straight and then a turn's radius of room
     lanes = clear_straights(cover.lanes, zones, straight + options.turn_radius)
     if options.min_lane_length > 0:
-        grown = lengthen_short_lanes(lanes, options.min_lane_length, holes, zones, straight)
-        if len(grown) < len(lanes):
-            keep_out = unary_union([holes, *nofly])
-            grown += patch_dropped(fields, lanes, grown, options, keep_out, holes, zones, straight)
-        lanes = grown
+        lanes = lengthen_short_lanes(lanes, options.min_lane_length, holes, zones, straight)
+    if [(ln.a, ln.b) for ln in lanes] != [(ln.a, ln.b) for ln in cover.lanes]:
+        # what lane ends pulled back from no-fly zones and dropped short lanes left unimaged
+        keep_out = unary_union([holes, *nofly])
+        lanes += patch_dropped(
+            fields, cover.lanes, lanes, options, keep_out, holes, zones, straight
+        )
     cover = replace(cover, lanes=lanes)
     if not cover.lanes:
         raise PlanningError("no lane fits in the field at this lane spacing")
