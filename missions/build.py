@@ -282,8 +282,14 @@ class _Builder:
             path = self.transition(j)
             gap = np.asarray(nxt.entry) - np.asarray(prev.exit)
             ahead = float(np.dot(gap, _unit(prev.heading)))
-            if self._collinear_ahead(self.run_out_pose(j - 1, False), lead_in) and ahead >= 0:
-                # The next transect continues this one's line: fly straight on, no waypoint.
+            straight_on = np.array([prev.exit, lead_in[:2]])
+            if (
+                self._collinear_ahead(self.run_out_pose(j - 1, False), lead_in)
+                and ahead >= 0
+                and (self.zones is None or not _enters(straight_on, self.zones))
+            ):
+                # The next transect continues this one's line: fly straight on, no waypoint
+                # (unless that line crosses a no-fly zone: the planned path goes round it).
                 verts = np.empty((0, 2))
             else:
                 start = self.run_out_pose(j - 1)

@@ -15,7 +15,7 @@ from shapely.ops import unary_union
 
 from planner.coverage import coverage_fraction, lane_footprint, length_over
 from planner.detour import DEFAULT_MARGIN, NoFlyMap
-from planner.errors import PlanningError
+from planner.errors import PlanningError, UnreachableLane
 from planner.layout import baseline_layout, min_turn_layout
 from planner.path import Pose
 from planner.route import Route
@@ -302,6 +302,12 @@ def patch_dropped(
         .difference(lane_footprint(after, d))
         .buffer(0.0)
     )
+    if not zones.is_empty:
+        # patch lanes keep a turn radius (and the margin) from the zones beside them, so that
+        # the tour can turn onto them: ground nearer than that less half a strip is not swept
+        near = options.turn_radius + NOFLY_MARGIN - d / 2.0
+        if near > 0.0:
+            lost = lost.difference(zones.buffer(near, join_style="mitre"))
     patches: list[Lane] = []
     for piece in getattr(lost, "geoms", [lost]):
         if not isinstance(piece, Polygon) or piece.area < _PATCH_MIN_AREA * d * d:
@@ -354,27 +360,36 @@ def plan_coverage(
     lanes = clear_straights(cover.lanes, zones, straight + options.turn_radius)
     if options.min_lane_length > 0:
         lanes = lengthen_short_lanes(lanes, options.min_lane_length, holes, zones, straight)
+    tries = [lanes]
     if [(ln.a, ln.b) for ln in lanes] != [(ln.a, ln.b) for ln in cover.lanes]:
         # what lane ends pulled back from no-fly zones and dropped short lanes left unimaged
         keep_out = unary_union([holes, *nofly])
-        lanes += patch_dropped(
+        patches = patch_dropped(
             fields, cover.lanes, lanes, options, keep_out, holes, zones, straight
         )
-    cover = replace(cover, lanes=lanes)
-    if not cover.lanes:
-        raise PlanningError("no lane fits in the field at this lane spacing")
+        # should the tour still not reach a patch lane (in a pocket between zones), none
+        tries = [lanes + patches, lanes] if patches else [lanes]
     nofly_map = NoFlyMap(list(nofly), options.turn_radius) if nofly else None
-    route = plan_route(
-        cover.lanes,
-        start,
-        options.turn_radius,
-        lead_in=options.lead_in,
-        run_out=options.run_out,
-        end=end,
-        c2=options.c2,
-        nofly=nofly_map,
-        time_budget_s=options.tour_time_s if options.tour_solver == "fast-tsp" else 0.0,
-    )
+    for k, lanes in enumerate(tries):
+        cover = replace(cover, lanes=tuple(lanes))
+        if not cover.lanes:
+            raise PlanningError("no lane fits in the field at this lane spacing")
+        try:
+            route = plan_route(
+                cover.lanes,
+                start,
+                options.turn_radius,
+                lead_in=options.lead_in,
+                run_out=options.run_out,
+                end=end,
+                c2=options.c2,
+                nofly=nofly_map,
+                time_budget_s=options.tour_time_s if options.tour_solver == "fast-tsp" else 0.0,
+            )
+            break
+        except UnreachableLane:
+            if k == len(tries) - 1:
+                raise
     area = unary_union(list(fields))
     metrics = dict(route.metrics)
     metrics.update(

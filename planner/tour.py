@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.errors import PlanningError
+from planner.errors import PlanningError, UnreachableLane
 from planner.path import Point, Pose, Segment
 from planner.progress import report
 from planner.route import Route, Transect
@@ -787,7 +787,7 @@ def plan_route(
                 end_cost = end_cost + c2 * _angle_between(out_pose[:, 2], end_q[2])
         tour = _solve(cost, start_cost, end_cost, time_budget_s)
         if not math.isfinite(tour.cost):
-            raise PlanningError("no tour avoids the no-fly zones: some lane cannot be reached")
+            raise UnreachableLane("no tour avoids the no-fly zones: some lane cannot be reached")
         order, rev, tour_cost, solver = tour.order, tour.reversed, tour.cost, tour.solver
         del cost
 

@@ -187,7 +187,8 @@ def test_missions_that_break_the_checks_are_not_written(tmp_path, capsys, monkey
 
 def test_a_nofly_zone_over_part_of_the_field(tmp_path):
     # ground under a no-fly zone is not imaged; what lane ends pulled back from it (run-out and
-    # turn) leave is patched with lanes along the zone's edge (96.99 % of the rest without)
+    # turn) leave is patched with lanes along the zone's edge, a turn radius off it (99.30 % of
+    # the rest; 96.99 % without)
     field = [[7.0, 45.0], [7.01, 45.0], [7.01, 45.006], [7.0, 45.006], [7.0, 45.0]]
     zone = [[7.008, 44.999], [7.012, 44.999], [7.012, 45.002], [7.008, 45.002], [7.008, 44.999]]
     features = [
@@ -214,7 +215,7 @@ def test_a_nofly_zone_over_part_of_the_field(tmp_path):
     assert r.returncode == 0, r.stderr
     info = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert 0.066 < info["nofly_field_fraction"] < 0.067  # 0.002 x 0.002 of 0.01 x 0.006 degrees
-    assert info["coverage_fraction"] < 0.995 <= info["coverage_outside_nofly_fraction"]
+    assert info["coverage_fraction"] < 0.99 <= info["coverage_outside_nofly_fraction"]
     assert info["nofly_m"] == 0.0
     assert "no-fly zones cover 6.6" in r.stdout
 

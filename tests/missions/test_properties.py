@@ -55,3 +55,37 @@ def test_random_field_missions_pass_the_rules(
         union = shapely.union_all(list(cells))
         assert abs(union.area - field.area) < 1e-4 * field.area
         assert sum(c.area for c in cells) - union.area < 1e-4 * field.area
+
+
+# found by this test: a patch lane collinear with a main lane across the zone's corner was
+# flown straight on (20.4 m inside the zone); a patch lane 1.2 m beside a zone was out of the
+# tour's reach ("no tour avoids the no-fly zones")
+@example(seed=1, shape="star", holes=1, vehicles=2)
+@example(seed=10, shape="star", holes=1, vehicles=1)
+@example(seed=0, shape="orthogonal", holes=0, vehicles=1)
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 10_000),
+    shape=st.sampled_from(["star", "orthogonal"]),
+    holes=st.integers(0, 2),
+    vehicles=st.integers(1, 2),
+)
+def test_a_nofly_zone_over_a_corner_of_random_fields(
+    seed: int, shape: str, holes: int, vehicles: int
+) -> None:
+    # The zone takes a corner of the field: its ground cannot be imaged (coverage is reported
+    # for the rest, not held to the rule), and every other rule holds.
+    if shape == "star":
+        field = star_polygon(seed, 5 + seed % 8, holes)
+    else:
+        field = orthogonal_polygon(seed, 2 + seed % 4, holes, (seed % 314) / 100.0)
+    minx, miny, maxx, maxy = field.bounds
+    w, h = maxx - minx, maxy - miny
+    zone = box(maxx - 0.25 * w, miny - 100.0, maxx + 100.0, miny + 0.3 * h)
+    job = LocalJob(LocalFrame(45.0, 7.0), (field,), ("random",), ({},), (zone,), ())
+    mission = MissionSettings(trigger_distance_m=30.0)
+    options = PlanOptions(60.0, 40.0, min_lane_length=mission.switch_distance_m)
+    plan = plan_job(job, options, mission, [(minx - 300.0, miny, None)], vehicles=vehicles)
+    assert violations(plan.check, min_coverage=0.0) == []  # no-fly, holes, fillets, landing
+    if "coverage_outside_nofly_fraction" in plan.check:
+        assert plan.check["coverage_outside_nofly_fraction"] >= plan.check["coverage_fraction"]
