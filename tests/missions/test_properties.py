@@ -9,7 +9,6 @@ Found so far: a short lane between two holes dropped unpatched (orthogonal, seed
 
 from __future__ import annotations
 
-import shapely
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import box
@@ -19,6 +18,7 @@ from geo.job import LocalJob
 from missions.check import violations
 from missions.run import plan_job
 from missions.vehicle import MissionSettings
+from planner.coverage import union_cells
 from planner.plan import PlanOptions
 from tests.planner.test_decompose import orthogonal_polygon, star_polygon
 
@@ -52,7 +52,7 @@ def test_random_field_missions_pass_the_rules(
     assert len(plan.vehicles) == vehicles
     if vehicles > 1:
         cells = plan.cover.cells
-        union = shapely.union_all(list(cells))
+        union = union_cells(cells)
         assert abs(union.area - field.area) < 1e-4 * field.area
         assert sum(c.area for c in cells) - union.area < 1e-4 * field.area
 

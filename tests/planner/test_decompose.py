@@ -18,6 +18,7 @@ from shapely.geometry.polygon import orient
 
 from geo.frame import LocalFrame
 from planner.altitude import min_altitude
+from planner.coverage import union_cells
 from planner.decompose import Decomposition, decompose
 from planner.errors import PlanningError
 
@@ -105,7 +106,7 @@ def assert_partition(poly: Polygon, dec: Decomposition) -> None:
         cos = (e_in * e_out).sum(axis=1) / np.hypot(*e_in.T) / np.hypot(*e_out.T)
         assert cos.min() > -1.0 + 1e-9, "a cell has a spike (an edge doubling back)"
     assert abs(sum(c.area for c in dec.cells) - poly.area) < AREA_TOL * len(dec.cells)
-    assert shapely.union_all(dec.cells).symmetric_difference(poly).area < AREA_TOL * len(dec.cells)
+    assert union_cells(dec.cells).symmetric_difference(poly).area < AREA_TOL * len(dec.cells)
 
 
 def assert_costs(poly: Polygon, dec: Decomposition) -> None:

@@ -16,7 +16,7 @@ from shapely.geometry.polygon import orient
 from shapely.ops import unary_union
 
 from geo.read import load
-from planner.coverage import coverage_fraction, length_over
+from planner.coverage import coverage_fraction, length_over, union_cells
 from planner.decompose import decompose, decompositions
 from planner.layout import Layout, baseline_layout, flown, main_directions, min_turn_layout
 from planner.plan import PlanOptions, plan_coverage
@@ -46,7 +46,7 @@ def assert_flyable(field: Polygon, lay: Layout, d: float) -> None:
     assert coverage_fraction(field, lay.lanes, d) >= RULE
     # Lanes point at cells of the layout, and the cells cover the field.
     assert all(0 <= ln.cell < len(lay.cells) for ln in lay.lanes)
-    assert unary_union(lay.cells).symmetric_difference(field).area < 1e-3 * field.area
+    assert union_cells(lay.cells).symmetric_difference(field).area < 1e-3 * field.area
 
 
 def bench(name: str) -> tuple[Polygon, float, Polygon | None]:
