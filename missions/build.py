@@ -52,7 +52,7 @@ from missions.errors import MissionError
 from missions.geometry import (
     POSE_TOL_M,
     POSE_TOL_RAD,
-    landing_orbit,
+    landing_orbits,
     leading_straight,
     path_end_pose,
     path_start_pose,
@@ -522,12 +522,7 @@ def _walk(length: float, at: Point, entries: Sequence[_Entry]) -> tuple[float, P
 def _finish(length: float, at: Point, tail: Sequence[_Entry], launch: Pose, alt: float) -> float:
     """Length of the whole sortie, from a path so far at altitude `alt` and its tail:
     `flown_length` of its items, made as the sortie grows."""
-    places = [e for e in tail if e.xy is not None]
-    for k, e in enumerate(places):
-        if e.command == NAV_LOITER_TO_ALT and k + 1 < len(places):
-            before = places[k - 1].alt if k else alt
-            land = places[k + 1].xy if places[k + 1].command == NAV_LAND else None
-            length += landing_orbit(e.xy, abs(e.params[1]), before - e.alt, land, e.alt)
+    length += landing_orbits([(e.command, e.params, e.xy, e.alt) for e in tail if e.xy], alt)
     length, at = _walk(length, at, tail)
     if tail and tail[-1].command == NAV_RETURN_TO_LAUNCH:
         length += math.hypot(launch[0] - at[0], launch[1] - at[1])

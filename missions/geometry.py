@@ -317,21 +317,31 @@ def flown_length(items: Sequence[MissionItem], frame: LocalFrame, launch: Pose) 
         xy.append(np.asarray([launch[:2]], dtype=float))
     length = float(np.hypot(*np.diff(np.vstack(xy), axis=0).T).sum())
     places = [it for it in items if it.positional]
-    for k, it in enumerate(places):
-        if it.command == NAV_LOITER_TO_ALT and 0 < k < len(places) - 1:
-            x, y = frame.to_local(
-                np.array([p.lon for p in places[k - 1 : k + 2]]),
-                np.array([p.lat for p in places[k - 1 : k + 2]]),
-            )
-            orbit = landing_orbit(
-                (float(x[1]), float(y[1])),
-                abs(it.params[1]),
-                places[k - 1].alt - it.alt,
-                (float(x[2]), float(y[2])) if places[k + 1].command == NAV_LAND else None,
-                it.alt,
-            )
-            length += orbit
-    return length
+    if not any(it.command == NAV_LOITER_TO_ALT for it in places):
+        return length
+    x, y = frame.to_local(np.array([it.lon for it in places]), np.array([it.lat for it in places]))
+    at = zip(x.tolist(), y.tolist(), strict=True)
+    return length + landing_orbits(
+        [(it.command, it.params, p, it.alt) for it, p in zip(places, at, strict=True)]
+    )
+
+
+def landing_orbits(
+    places: Sequence[tuple[int, Sequence[float], Point, float]], alt: float | None = None
+) -> float:
+    """What the landing orbits among a mission's positional items (command, params, local
+    position, altitude) add to its straight path (`landing_orbit`); `alt`: the altitude flown
+    before the first item (default: its own)."""
+    extra = 0.0
+    for k, (command, params, centre, to) in enumerate(places):
+        if command != NAV_LOITER_TO_ALT or k + 1 == len(places):
+            continue
+        before = places[k - 1][3] if k else (to if alt is None else alt)
+        after, land = places[k + 1][0], places[k + 1][2]
+        extra += landing_orbit(
+            centre, abs(params[1]), before - to, land if after == NAV_LAND else None, to
+        )
+    return extra
 
 
 def landing_orbit(

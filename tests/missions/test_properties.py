@@ -11,16 +11,37 @@ from __future__ import annotations
 
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
-from shapely.geometry import box
+from shapely.geometry import Polygon, box
 
 from geo.frame import LocalFrame
 from geo.job import LocalJob
 from missions.check import violations
-from missions.run import plan_job
+from missions.run import JobPlan, plan_job
 from missions.vehicle import MissionSettings
 from planner.coverage import union_cells
 from planner.plan import PlanOptions
 from tests.planner.test_decompose import orthogonal_polygon, star_polygon
+
+# random fields (stars, unions of rectangles, with holes) for one or two vehicles
+JOBS = {
+    "seed": st.integers(0, 10_000),
+    "shape": st.sampled_from(["star", "orthogonal"]),
+    "holes": st.integers(0, 2),
+    "vehicles": st.integers(1, 2),
+}
+
+
+def _field(seed: int, shape: str, holes: int) -> Polygon:
+    if shape == "star":
+        return star_polygon(seed, 5 + seed % 8, holes)
+    return orthogonal_polygon(seed, 2 + seed % 4, holes, (seed % 314) / 100.0)
+
+
+def _plan(field: Polygon, zone: Polygon, launch: tuple, vehicles: int) -> JobPlan:
+    job = LocalJob(LocalFrame(45.0, 7.0), (field,), ("random",), ({},), (zone,), ())
+    mission = MissionSettings(trigger_distance_m=30.0)
+    options = PlanOptions(60.0, 40.0, min_lane_length=mission.switch_distance_m)
+    return plan_job(job, options, mission, [launch], vehicles=vehicles)
 
 
 @example(seed=600, shape="orthogonal", holes=2, vehicles=2)
@@ -28,26 +49,15 @@ from tests.planner.test_decompose import orthogonal_polygon, star_polygon
 # was re-cut as the pair: the team flew 54 % of the field (libgeos/geos#1344)
 @example(seed=259, shape="star", holes=2, vehicles=2)
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    seed=st.integers(0, 10_000),
-    shape=st.sampled_from(["star", "orthogonal"]),
-    holes=st.integers(0, 2),
-    vehicles=st.integers(1, 2),
-)
+@given(**JOBS)
 def test_random_field_missions_pass_the_rules(
     seed: int, shape: str, holes: int, vehicles: int
 ) -> None:
-    if shape == "star":
-        field = star_polygon(seed, 5 + seed % 8, holes)
-    else:
-        field = orthogonal_polygon(seed, 2 + seed % 4, holes, (seed % 314) / 100.0)
+    field = _field(seed, shape, holes)
     minx, miny, maxx, maxy = field.bounds
     # beside the field, across the way from the launch point to part of it
     zone = box(maxx + 150.0, miny, maxx + 350.0, (miny + maxy) / 2.0)
-    job = LocalJob(LocalFrame(45.0, 7.0), (field,), ("random",), ({},), (zone,), ())
-    mission = MissionSettings(trigger_distance_m=30.0)
-    options = PlanOptions(60.0, 40.0, min_lane_length=mission.switch_distance_m)
-    plan = plan_job(job, options, mission, [(maxx + 500.0, miny, None)], vehicles=vehicles)
+    plan = _plan(field, zone, (maxx + 500.0, miny, None), vehicles)
     assert violations(plan.check) == []  # coverage, holes, no-fly, fillets, imaging, landing
     assert len(plan.vehicles) == vehicles
     if vehicles > 1:
@@ -64,28 +74,17 @@ def test_random_field_missions_pass_the_rules(
 @example(seed=10, shape="star", holes=1, vehicles=1)
 @example(seed=0, shape="orthogonal", holes=0, vehicles=1)
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    seed=st.integers(0, 10_000),
-    shape=st.sampled_from(["star", "orthogonal"]),
-    holes=st.integers(0, 2),
-    vehicles=st.integers(1, 2),
-)
+@given(**JOBS)
 def test_a_nofly_zone_over_a_corner_of_random_fields(
     seed: int, shape: str, holes: int, vehicles: int
 ) -> None:
     # The zone takes a corner of the field: its ground cannot be imaged (coverage is reported
     # for the rest, not held to the rule), and every other rule holds.
-    if shape == "star":
-        field = star_polygon(seed, 5 + seed % 8, holes)
-    else:
-        field = orthogonal_polygon(seed, 2 + seed % 4, holes, (seed % 314) / 100.0)
+    field = _field(seed, shape, holes)
     minx, miny, maxx, maxy = field.bounds
     w, h = maxx - minx, maxy - miny
     zone = box(maxx - 0.25 * w, miny - 100.0, maxx + 100.0, miny + 0.3 * h)
-    job = LocalJob(LocalFrame(45.0, 7.0), (field,), ("random",), ({},), (zone,), ())
-    mission = MissionSettings(trigger_distance_m=30.0)
-    options = PlanOptions(60.0, 40.0, min_lane_length=mission.switch_distance_m)
-    plan = plan_job(job, options, mission, [(minx - 300.0, miny, None)], vehicles=vehicles)
+    plan = _plan(field, zone, (minx - 300.0, miny, None), vehicles)
     assert violations(plan.check, min_coverage=0.0) == []  # no-fly, holes, fillets, landing
     if "coverage_outside_nofly_fraction" in plan.check:
         assert plan.check["coverage_outside_nofly_fraction"] >= plan.check["coverage_fraction"]
