@@ -117,9 +117,10 @@ def _union_pair(a: BaseGeometry, b: BaseGeometry) -> BaseGeometry:
 
 
 def _holds(union: BaseGeometry, a: BaseGeometry, b: BaseGeometry, reach: float) -> bool:
-    """Whether `union` can be a ∪ b: no larger than both, and holding (to `reach`) a point
-    inside every part of either that has area."""
-    if union.area > a.area + b.area + AREA_EPS:
+    """Whether `union` can be a ∪ b: no larger than both (to what moving their outlines by
+    `reach` adds), and holding (to `reach`) a point inside every part of either that has
+    area."""
+    if union.area > a.area + b.area + AREA_EPS + reach * (a.length + b.length):
         return False
     parts = [g for g in (*shapely.get_parts(a), *shapely.get_parts(b)) if g.area > AREA_EPS]
     inner = shapely.point_on_surface(np.array(parts, dtype=object))

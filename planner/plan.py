@@ -242,12 +242,14 @@ def lengthen_short_lanes(
     min_length: float,
     holes: BaseGeometry,
     zones: BaseGeometry,
-    straight: float,
+    clearance: float,
 ) -> tuple[Lane, ...]:
     """Lanes at least `min_length` long: short ones grow at both ends or at the free one.
 
-    A grown lane may not cross a hole, nor its straights (`straight` beyond each end) a no-fly
-    zone; a short lane that cannot grow either way is dropped.
+    A grown lane may not cross a hole, nor come within `clearance` (+ NOFLY_MARGIN) of a no-fly
+    zone beyond either end, as `clear_straights` leaves lanes (grown into a turn's radius of a
+    zone, the lane could not be turned onto); a short lane that cannot grow either way is
+    dropped.
     """
     out = []
     for ln in lanes:
@@ -266,7 +268,8 @@ def lengthen_short_lanes(
             a2, b2 = a - back * u, b + ahead * u
             if LineString([a2, b2]).intersection(holes).length > LENGTH_EPS:
                 continue
-            flown = LineString([a2 - straight * u, b2 + straight * u])
+            reach = clearance + NOFLY_MARGIN
+            flown = LineString([a2 - reach * u, b2 + reach * u])
             if not zones.is_empty and flown.intersects(zones):
                 continue
             out.append(replace(ln, a=(float(a2[0]), float(a2[1])), b=(float(b2[0]), float(b2[1]))))
@@ -318,8 +321,9 @@ def patch_dropped(
         )
         cell = next((ln.cell for ln in dropped if piece.distance(_segment(ln)) < d), 0)
         patches += [replace(ln, cell=cell) for ln in lanes]
-    patches = list(clear_straights(patches, zones, straight + options.turn_radius))
-    return lengthen_short_lanes(patches, options.min_lane_length, holes, zones, straight)
+    clearance = straight + options.turn_radius
+    patches = list(clear_straights(patches, zones, clearance))
+    return lengthen_short_lanes(patches, options.min_lane_length, holes, zones, clearance)
 
 
 def _axes(piece: Polygon) -> tuple[float, float]:
@@ -357,9 +361,10 @@ def plan_coverage(
     zones = unary_union(list(nofly))
     straight = max(options.lead_in, options.run_out)
     # a lane end facing a zone needs its straight and then a turn's radius of room
-    lanes = clear_straights(cover.lanes, zones, straight + options.turn_radius)
+    clearance = straight + options.turn_radius
+    lanes = clear_straights(cover.lanes, zones, clearance)
     if options.min_lane_length > 0:
-        lanes = lengthen_short_lanes(lanes, options.min_lane_length, holes, zones, straight)
+        lanes = lengthen_short_lanes(lanes, options.min_lane_length, holes, zones, clearance)
     tries = [lanes]
     if [(ln.a, ln.b) for ln in lanes] != [(ln.a, ln.b) for ln in cover.lanes]:
         # what lane ends pulled back from no-fly zones and dropped short lanes left unimaged
