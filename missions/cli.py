@@ -488,6 +488,12 @@ def _print_summary(info: dict, out: str) -> None:
         f"coverage {100 * info['coverage_fraction']:.2f} %, "
         f"planned in {info['runtime_s']:.2f} s"
     )
+    for v in info["vehicles"]:
+        if v.get("unreachable_lanes"):
+            print(
+                f"vehicle {v['id']}: {v['unreachable_lanes']} lane(s) beside a no-fly zone left "
+                "out: no turn onto them clears the zone"
+            )
     if "nofly_field_fraction" in info:
         print(
             f"no-fly zones cover {100 * info['nofly_field_fraction']:.2f} % of the field (not "

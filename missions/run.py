@@ -324,6 +324,8 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
                 "landing": _landing(v.sorties[0]),
                 "altitude_m": round(v.altitude_m, 2),
                 "transects": len(v.route.transects),
+                # lanes beside no-fly zones left out: no turn onto them clears the zone
+                "unreachable_lanes": int(v.route.metrics.get("unreachable_lanes", 0)),
                 "turns": max(0, len(v.route.transects) - 1),
                 "path_length_m": round(length, 1),
                 "imaging_length_m": round(imaging, 1),

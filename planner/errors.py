@@ -6,4 +6,9 @@ class PlanningError(ValueError):
 
 
 class UnreachableLane(PlanningError):
-    """No transition reaches some lane without entering a no-fly zone."""
+    """No transition reaches some lane without entering a no-fly zone; `lanes`: the indices of
+    the lanes that cannot be flown either way (empty if none alone is to blame)."""
+
+    def __init__(self, message: str, lanes: tuple[int, ...] = ()) -> None:
+        super().__init__(message)
+        self.lanes = lanes

@@ -27,6 +27,8 @@ STRATEGIES = ("min-turn", "boustrophedon")
 TOUR_SOLVERS = ("local", "fast-tsp")
 # room (m) kept beyond the detours' own margin between a no-fly zone and a turn's circle
 NOFLY_MARGIN = 2.0 * DEFAULT_MARGIN
+# Rounds of dropping lanes the tour cannot reach beside no-fly zones before giving up.
+_UNREACHABLE_ROUNDS = 3
 # an area a dropped short lane left unimaged is patched when larger than this times d²
 _PATCH_MIN_AREA = 0.01
 # unimaged pieces smaller than this (m²) do not keep a lane end out (trim_imaged_ends), and
@@ -365,17 +367,16 @@ def plan_coverage(
     lanes = clear_straights(cover.lanes, zones, clearance)
     if options.min_lane_length > 0:
         lanes = lengthen_short_lanes(lanes, options.min_lane_length, holes, zones, clearance)
-    tries = [lanes]
     if [(ln.a, ln.b) for ln in lanes] != [(ln.a, ln.b) for ln in cover.lanes]:
         # what lane ends pulled back from no-fly zones and dropped short lanes left unimaged
         keep_out = unary_union([holes, *nofly])
         patches = patch_dropped(
             fields, cover.lanes, lanes, options, keep_out, holes, zones, straight
         )
-        # should the tour still not reach a patch lane (in a pocket between zones), none
-        tries = [lanes + patches, lanes] if patches else [lanes]
+        lanes += patches
     nofly_map = NoFlyMap(list(nofly), options.turn_radius) if nofly else None
-    for k, lanes in enumerate(tries):
+    planned = len(lanes)
+    for _ in range(_UNREACHABLE_ROUNDS):
         cover = replace(cover, lanes=tuple(lanes))
         if not cover.lanes:
             raise PlanningError("no lane fits in the field at this lane spacing")
@@ -392,9 +393,13 @@ def plan_coverage(
                 time_budget_s=options.tour_time_s if options.tour_solver == "fast-tsp" else 0.0,
             )
             break
-        except UnreachableLane:
-            if k == len(tries) - 1:
+        except UnreachableLane as e:
+            # a lane boxed in beside a zone (no turn onto it clears the zone) is not flown
+            if not e.lanes or len(e.lanes) == len(lanes):
                 raise
+            lanes = tuple(ln for k, ln in enumerate(lanes) if k not in set(e.lanes))
+    else:
+        raise UnreachableLane("no tour avoids the no-fly zones: some lane cannot be reached")
     area = unary_union(list(fields))
     metrics = dict(route.metrics)
     metrics.update(
@@ -407,6 +412,8 @@ def plan_coverage(
         / area.area,
         lane_length_over_holes_m=length_over(cover.lanes, holes) if not holes.is_empty else 0.0,
         transects=len(route.transects),
+        # lanes left out: no turn onto them clears a no-fly zone beside them
+        unreachable_lanes=planned - len(cover.lanes),
         runtime_s=time.perf_counter() - t0,
     )
     return cover, replace(route, metrics=metrics)

@@ -1593,6 +1593,12 @@ def plan_cells(
     return route, None
 
 
+def strands(route: Route | None) -> bool:
+    """Whether the route leaves out lanes it cannot turn onto beside a no-fly zone: a cut
+    that strands lanes is no candidate (it is shorter for imaging less)."""
+    return route is not None and route.metrics.get("unreachable_lanes", 0) > 0
+
+
 def _workers() -> AbstractContextManager[Executor | None]:
     """Worker processes for planning cell routes side by side (None: plan them in turn)."""
     return workers(_WORKERS)
@@ -1651,11 +1657,13 @@ class _Routes:
             except (BrokenExecutor, RuntimeError):
                 self.pool = None
 
-    def route(self, i: int, cell: Polygon) -> tuple[Route | None, bool]:
-        """Vehicle i's route over `cell` (None if no lane fits), and whether it is new."""
+    def route(self, i: int, cell: Polygon, lenient: bool = False) -> tuple[Route | None, bool]:
+        """Vehicle i's route over `cell` (None if no lane fits, or unless `lenient` if it
+        strands lanes), and whether it is new."""
         key = self._key(i, cell)
         if key in self._cache:
-            return self._cache[key], False
+            route = self._cache[key]
+            return (route if lenient or not strands(route) else None), False
         got = None
         future = self._pending.pop(key, None)
         if future is not None:
@@ -1674,7 +1682,7 @@ class _Routes:
             self.errors.append(f"vehicle {i}: {error}")
         self._cache[key] = route
         self.planned += 1
-        return route, True
+        return (route if lenient or not strands(route) else None), True
 
 
 def _makespan(routes: Sequence[Route]) -> float:
@@ -2036,7 +2044,7 @@ def refine_by_routes(
         planner = _Routes(starts, options, nofly, ends_, cells, pool)
         if routes is None:
             planner.prefetch(enumerate(cells))
-            found = [planner.route(i, c)[0] for i, c in enumerate(cells)]
+            found = [planner.route(i, c, lenient=True)[0] for i, c in enumerate(cells)]
             if any(r is None for r in found):
                 raise PlanningError(f"a team cell cannot be planned: {'; '.join(planner.errors)}")
             routes = found  # type: ignore[assignment]
@@ -2147,7 +2155,7 @@ def plan_team(
         planner.prefetch(enumerate(split.initial_cells))
         if reopt and len(starts) > 1:
             planner.prefetch(enumerate(split.cells))
-        found = [planner.route(i, c)[0] for i, c in enumerate(split.initial_cells)]
+        found = [planner.route(i, c, lenient=True)[0] for i, c in enumerate(split.initial_cells)]
         if any(r is None for r in found):
             raise PlanningError(
                 f"a cell of the initial team split cannot be planned: {'; '.join(planner.errors)}"

@@ -33,7 +33,7 @@ from planner.errors import PlanningError
 from planner.path import Pose, path_length
 from planner.plan import PlanOptions
 from planner.route import Route
-from planner.team import assign_matrix, cell_options, chi, initial_split, plan_cells
+from planner.team import assign_matrix, cell_options, chi, initial_split, plan_cells, strands
 from planner.workers import result, submit, workers
 
 # piece counts planned for real and re-cut (the best by estimate)
@@ -120,22 +120,26 @@ def _share_out(
 
     errors: list[str] = []
 
-    def routes_of(jobs: Sequence[tuple[int, Sequence[Polygon]]]) -> list[Route] | None:
+    def routes_of(
+        jobs: Sequence[tuple[int, Sequence[Polygon]]], lenient: bool = False
+    ) -> list[Route] | None:
         """Routes of vehicles over polygons, (v, polygons) each, side by side in the workers;
-        None if one cannot be planned (why is kept in `errors`)."""
+        None if one cannot be planned (why is kept in `errors`), or unless `lenient` if one
+        strands lanes (`strands`)."""
         nonlocal planned
         planned += len(jobs)
         args = [(list(polys), starts[v], opts, nofly, ends_[v], holes) for v, polys in jobs]
         started = [submit(pool, plan_cells, *a) for a in args]
         got = [result(job, plan_cells, *a) for job, a in zip(started, args, strict=True)]
         errors.extend(e for _, e in got if e is not None)
-        return None if any(r is None for r, _ in got) else [r for r, _ in got]
+        stuck = any(r is None or (strands(r) and not lenient) for r, _ in got)
+        return None if stuck else [r for r, _ in got]
 
     def nearest(poly: Polygon) -> int:
         return min(range(n), key=lambda v: (poly.distance(Point(starts[v][:2])), v))
 
     # work of each field: its own route without the transit to it
-    alone = routes_of([(nearest(f), [f]) for f in fields])
+    alone = routes_of([(nearest(f), [f]) for f in fields], lenient=True)
     if alone is None:
         raise PlanningError(f"a field cannot be planned: {errors[0]}")
     work = [max(r.total_length - path_length(r.transitions[0]), 1.0) for r in alone]

@@ -787,7 +787,10 @@ def plan_route(
                 end_cost = end_cost + c2 * _angle_between(out_pose[:, 2], end_q[2])
         tour = _solve(cost, start_cost, end_cost, time_budget_s)
         if not math.isfinite(tour.cost):
-            raise UnreachableLane("no tour avoids the no-fly zones: some lane cannot be reached")
+            raise UnreachableLane(
+                "no tour avoids the no-fly zones: some lane cannot be reached",
+                _unreachable(cost, start_cost, end_cost),
+            )
         order, rev, tour_cost, solver = tour.order, tour.reversed, tour.cost, tour.solver
         del cost
 
@@ -837,6 +840,19 @@ def plan_route(
         runtime_s=time.perf_counter() - t0,
     )
     return route
+
+
+def _unreachable(
+    cost: np.ndarray, start_cost: np.ndarray, end_cost: np.ndarray | None
+) -> tuple[int, ...]:
+    """Lanes that no finite transition lets the tour fly either way: entered at one end (from
+    the start or another lane) and left at the other (to another lane or the end)."""
+    finite = np.isfinite(cost)
+    enter = finite.any(axis=0) | np.isfinite(start_cost)
+    leave = finite.any(axis=1) | (np.isfinite(end_cost) if end_cost is not None else True)
+    forward = enter[0::2] & leave[1::2]  # in at a, out at b
+    backward = enter[1::2] & leave[0::2]
+    return tuple(int(k) for k in np.flatnonzero(~(forward | backward)))
 
 
 def _transition_costs(

@@ -16,7 +16,7 @@ from shapely.geometry import Polygon, box
 from geo.frame import LocalFrame
 from geo.job import LocalJob
 from missions.check import violations
-from missions.run import JobPlan, plan_job
+from missions.run import JobPlan, plan_job, summary
 from missions.vehicle import MissionSettings
 from planner.coverage import union_cells
 from planner.plan import PlanOptions
@@ -78,6 +78,9 @@ def test_random_field_missions_pass_the_rules(
 @example(seed=10, shape="star", holes=1, vehicles=1)
 @example(seed=0, shape="orthogonal", holes=0, vehicles=1)
 @example(seed=156, shape="orthogonal", holes=0, vehicles=1)
+# found by `make fuzz`: a team cell's lane boxed in beside the zone refused the whole team; it
+# is left out (and reported), and a cut that strands a lane is no candidate
+@example(seed=0, shape="orthogonal", holes=2, vehicles=2)
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(**JOBS)
 def test_a_nofly_zone_over_a_corner_of_random_fields(
@@ -91,3 +94,18 @@ def test_a_nofly_zone_over_a_corner_of_random_fields(
     zone = box(maxx - 0.25 * w, miny - 100.0, maxx + 100.0, miny + 0.3 * h)
     plan = _plan(field, zone, (minx - 300.0, miny, None), vehicles)
     assert violations(plan.check, min_coverage=0.0) == []  # no-fly, holes, fillets, landing
+
+
+def test_a_lane_boxed_in_beside_a_zone_is_left_out_and_reported() -> None:
+    # Random star field 74 with a zone over its corner: one lane lies where no turn onto it
+    # clears the zone. The plan was refused ("no tour avoids the no-fly zones"); the lane is
+    # now left out, counted, and every rule but coverage holds.
+    field = _field(74, "star", 2)
+    minx, miny, maxx, maxy = field.bounds
+    w, h = maxx - minx, maxy - miny
+    zone = box(maxx - 0.25 * w, miny - 100.0, maxx + 100.0, miny + 0.3 * h)
+    plan = _plan(field, zone, (minx - 300.0, miny, None), 1)
+    (vehicle,) = plan.vehicles
+    assert vehicle.route.metrics["unreachable_lanes"] == 1
+    assert summary(plan)["vehicles"][0]["unreachable_lanes"] == 1
+    assert violations(plan.check, min_coverage=0.0) == []
