@@ -355,7 +355,10 @@ def plan_coverage(
 ) -> tuple[Coverage, Route]:
     """The lanes over every field and a route flying them from `start` (to `end`).
 
-    `holes`: more areas not to image (transitions may cross them), as in lanes_for.
+    Lane ends facing a no-fly zone are pulled back by a run-out and a turn radius, and what
+    that leaves is patched (`patch_dropped`); a lane the tour cannot turn onto beside a zone is
+    left out (`unreachable_lanes` in the route's metrics). `holes`: more areas not to image
+    (transitions may cross them), as in lanes_for.
     """
     t0 = time.perf_counter()
     cover = lanes_for(fields, options, nofly, holes)
@@ -397,7 +400,8 @@ def plan_coverage(
             # a lane boxed in beside a zone (no turn onto it clears the zone) is not flown
             if not e.lanes or len(e.lanes) == len(lanes):
                 raise
-            lanes = tuple(ln for k, ln in enumerate(lanes) if k not in set(e.lanes))
+            drop = set(e.lanes)
+            lanes = tuple(ln for k, ln in enumerate(lanes) if k not in drop)
     else:
         raise UnreachableLane("no tour avoids the no-fly zones: some lane cannot be reached")
     area = unary_union(list(fields))
