@@ -132,8 +132,10 @@ def _share_out(
         started = [submit(pool, plan_cells, *a) for a in args]
         got = [result(job, plan_cells, *a) for job, a in zip(started, args, strict=True)]
         errors.extend(e for _, e in got if e is not None)
-        stuck = any(r is None or (strands(r) and not lenient) for r, _ in got)
-        return None if stuck else [r for r, _ in got]
+        if not lenient and any(strands(r) for r, _ in got):
+            errors.append("a lane beside a no-fly zone cannot be reached")
+            return None
+        return None if any(r is None for r, _ in got) else [r for r, _ in got]
 
     def nearest(poly: Polygon) -> int:
         return min(range(n), key=lambda v: (poly.distance(Point(starts[v][:2])), v))
@@ -233,6 +235,13 @@ def _share_out(
         key = (round(max(r.total_length for r in got), 6), size)
         if chosen is None or key < chosen[0]:
             chosen = (key, pieces, allotted, got)
+    if chosen is None and tried:
+        # the first allotment, leaving out lanes boxed in beside no-fly zones if it must
+        _, size, pieces, allotted = tried[0]
+        got = routes_of([(v, [pieces[p][0] for p in allotted[v]]) for v in range(n)], True)
+        if got is not None:
+            first = tuple(got)
+            chosen = ((round(max(r.total_length for r in got), 6), size), pieces, allotted, got)
     if chosen is None:
         raise PlanningError(f"a vehicle's pieces cannot be planned: {errors[-1]}")
     _, pieces, allotted, routes = chosen
