@@ -316,13 +316,20 @@ def flown_length(items: Sequence[MissionItem], frame: LocalFrame, launch: Pose) 
     if items and items[-1].command == NAV_RETURN_TO_LAUNCH:
         xy.append(np.asarray([launch[:2]], dtype=float))
     length = float(np.hypot(*np.diff(np.vstack(xy), axis=0).T).sum())
-    places = [it for it in items if it.positional]
+    # the positional items `pts` holds, in order (mission_polyline stops at a return to launch)
+    places = []
+    for it in items:
+        if it.command == NAV_RETURN_TO_LAUNCH:
+            break
+        if it.positional:
+            places.append(it)
     if not any(it.command == NAV_LOITER_TO_ALT for it in places):
         return length
-    x, y = frame.to_local(np.array([it.lon for it in places]), np.array([it.lat for it in places]))
-    at = zip(x.tolist(), y.tolist(), strict=True)
     return length + landing_orbits(
-        [(it.command, it.params, p, it.alt) for it, p in zip(places, at, strict=True)]
+        [
+            (it.command, it.params, tuple(p), it.alt)
+            for it, p in zip(places, pts.tolist(), strict=True)
+        ]
     )
 
 
