@@ -1,0 +1,149 @@
+"""What a flight imaged, in local metres (../shared/px4-facts.md, "Flying in wind").
+
+- *photos*: the logged photo positions; consecutive photos no more than 1.6 trigger distances
+  apart form a run, each run is extended by half the trigger distance at both ends and
+  buffered by half the strip width with flat ends;
+- *track*: the path flown while a camera-on item was in force, buffered the same way.
+
+Both are counted over the area to image (the field without its holes and no-fly zones), with
+strips as wide as the lane spacing or wider (1.1 x: a tolerance that closes the seams where
+adjacent strips only just touch).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, MultiLineString, Polygon
+from shapely.geometry.base import BaseGeometry
+
+from planner.tolerance import LENGTH_EPS
+
+RUN_GAP = 1.6
+"""Photos at most this many trigger distances apart belong to one run."""
+GAP_MIN_M2 = 1.0
+"""Gaps smaller than this (slivers of the overlay) are not reported."""
+
+
+def photo_runs(xy: np.ndarray, trigger_m: float, gap: float = RUN_GAP) -> list[np.ndarray]:
+    """Photos (n, 2), in the order taken, split into runs where consecutive photos are more
+    than `gap` trigger distances apart."""
+    pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if not len(pts):
+        return []
+    step = np.hypot(*np.diff(pts, axis=0).T)
+    cuts = np.flatnonzero(step > gap * trigger_m) + 1
+    return np.split(pts, cuts)
+
+
+def _extend(run: np.ndarray, heading: float | None, by: float) -> np.ndarray:
+    """The run's polyline lengthened by `by` at both ends (a lone photo: along `heading`)."""
+    if len(run) == 1:
+        if heading is None:
+            return np.vstack((run, run + [by, 0.0]))  # a lone photo without a heading: any way
+        d = np.array([np.cos(heading), np.sin(heading)])
+        return np.vstack((run[0] - by * d, run[0] + by * d))
+    pts = run[np.concatenate(([True], np.hypot(*np.diff(run, axis=0).T) > LENGTH_EPS))]
+    if len(pts) == 1:
+        return _extend(pts, heading, by)
+    d0 = (pts[1] - pts[0]) / np.hypot(*(pts[1] - pts[0]))
+    d1 = (pts[-1] - pts[-2]) / np.hypot(*(pts[-1] - pts[-2]))
+    return np.vstack((pts[0] - by * d0, pts, pts[-1] + by * d1))
+
+
+def photo_lines(
+    xy: np.ndarray, trigger_m: float, headings: Sequence[float] | None = None
+) -> list[LineString]:
+    """The photos' runs as lines, each lengthened by half a trigger distance at both ends.
+
+    `headings` (radians CCW from east, one per photo) orient a run of one photo; without them
+    it lies east-west.
+    """
+    out, k = [], 0
+    for run in photo_runs(xy, trigger_m):
+        h = None if headings is None else float(headings[k])
+        out.append(LineString(_extend(run, h, trigger_m / 2.0)))
+        k += len(run)
+    return out
+
+
+def footprint(lines: Sequence[LineString], strip_m: float) -> BaseGeometry:
+    """The ground the lines image with a strip `strip_m` wide (flat ends), as one geometry."""
+    parts = [ln.buffer(strip_m / 2.0, cap_style="flat") for ln in lines if ln.length > 0]
+    if not parts:
+        return Polygon()
+    # snap-rounded: GEOS 3.14.1's floating overlay can return a wrong union (libgeos/geos#1344)
+    return shapely.union_all(parts, grid_size=LENGTH_EPS)
+
+
+def imaged_fraction(imaged: BaseGeometry, area: BaseGeometry) -> float:
+    """The part of `area` that `imaged` covers (0..1)."""
+    if area.area <= 0:
+        return 1.0
+    return float(shapely.intersection(imaged, area, grid_size=LENGTH_EPS).area / area.area)
+
+
+def gaps(area: BaseGeometry, imaged: BaseGeometry, min_m2: float = GAP_MIN_M2) -> list[Polygon]:
+    """The parts of `area` left unimaged, largest first (slivers under `min_m2` left out)."""
+    rest = shapely.difference(area, imaged, grid_size=LENGTH_EPS)
+    polys = [g for g in shapely.get_parts(rest) if isinstance(g, Polygon) and g.area >= min_m2]
+    return sorted(polys, key=lambda p: -p.area)
+
+
+def cross_track(
+    points: np.ndarray, legs: Sequence[LineString], extend_m: float = 50.0
+) -> np.ndarray:
+    """Distance of each point (n, 2) to the nearest planned imaging leg, each leg's line
+    lengthened by `extend_m` at both ends (so that a camera switched on a little early or off
+    a little late is measured across the leg, not to its end point)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    if not len(pts) or not legs:
+        return np.empty(0)
+    long_legs = []
+    for leg in legs:
+        a, b = np.asarray(leg.coords[0]), np.asarray(leg.coords[-1])
+        d = (b - a) / max(np.hypot(*(b - a)), LENGTH_EPS)
+        long_legs.append(LineString([a - extend_m * d, b + extend_m * d]))
+    target = MultiLineString(long_legs)
+    return shapely.distance(shapely.points(pts), target)
+
+
+def path_length(xy: np.ndarray) -> float:
+    """Length of a polyline (n, 2)."""
+    pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+    return float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
+
+
+def headings(xy: np.ndarray) -> np.ndarray:
+    """Direction of travel at each point of a track (n, 2), radians CCW from east."""
+    pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if len(pts) < 2:
+        return np.zeros(len(pts))
+    d = np.gradient(pts, axis=0)
+    return np.arctan2(d[:, 1], d[:, 0])
+
+
+def split_by_time(
+    t: np.ndarray, xy: np.ndarray, intervals: Sequence[tuple[float, float]]
+) -> list[LineString]:
+    """The pieces of a track (times t, points xy) flown within the time intervals."""
+    out = []
+    for t0, t1 in intervals:
+        k = (t >= t0) & (t <= t1)
+        pts = xy[k]
+        # the track's ends at the interval's bounds (interpolated): no piece is cut short
+        ends = [np.array([np.interp(s, t, xy[:, 0]), np.interp(s, t, xy[:, 1])]) for s in (t0, t1)]
+        piece = np.vstack((ends[0], pts, ends[1]))
+        if len(piece) >= 2 and path_length(piece) > LENGTH_EPS:
+            out.append(LineString(piece))
+    return out
+
+
+def points_in(t: np.ndarray, intervals: Sequence[tuple[float, float]]) -> np.ndarray:
+    """Which of the times fall within any of the intervals."""
+    mask = np.zeros(len(t), dtype=bool)
+    for t0, t1 in intervals:
+        mask |= (t >= t0) & (t <= t1)
+    return mask
