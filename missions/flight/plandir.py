@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiPolygon, Polygon, shape
+from shapely.geometry.base import BaseGeometry
 
 from geo.frame import LocalFrame
 from missions.flight.errors import FlightError
@@ -59,6 +60,7 @@ class PlanDir:
     field: Polygon | MultiPolygon  # holes are its interiors
     nofly: tuple[Polygon, ...]
     area: Polygon | MultiPolygon  # what is to be imaged: the field outside the no-fly zones
+    cells: dict[int, BaseGeometry]  # vehicle id -> its part of `area` (plan.geojson's cells)
     spacing_m: float
     trigger_m: float
     planned_coverage: float | None
@@ -80,12 +82,13 @@ def _json(path: Path) -> dict:
     return doc
 
 
-def _areas(path: Path) -> tuple[list[Polygon], list[Polygon]]:
+def _areas(path: Path) -> tuple[list[Polygon], list[Polygon], dict[int, list[Polygon]]]:
     doc = _json(path)
-    fields, nofly = [], []
+    fields, nofly, cells = [], [], {}
     for k, feat in enumerate(doc.get("features") or []):
-        role = (feat.get("properties") or {}).get("role")
-        if role not in ("field", "nofly"):
+        props = feat.get("properties") or {}
+        role = props.get("role")
+        if role not in ("field", "nofly", "cell"):
             continue
         try:
             geom = shape(feat["geometry"])
@@ -94,10 +97,14 @@ def _areas(path: Path) -> tuple[list[Polygon], list[Polygon]]:
         polys = list(geom.geoms) if isinstance(geom, MultiPolygon) else [geom]
         if not all(isinstance(p, Polygon) for p in polys):
             raise FlightError(f"{path}: feature {k} ({role}) is not a polygon")
-        (fields if role == "field" else nofly).extend(polys)
+        if role == "cell":
+            if isinstance(props.get("vehicle"), int):
+                cells.setdefault(props["vehicle"], []).extend(polys)
+        else:
+            (fields if role == "field" else nofly).extend(polys)
     if not fields:
         raise FlightError(f"{path}: no feature with role 'field'")
-    return fields, nofly
+    return fields, nofly, cells
 
 
 def _local(frame: LocalFrame, poly: Polygon) -> Polygon:
@@ -129,12 +136,16 @@ def read_plan_dir(path: str | Path) -> PlanDir:
     if not root.is_dir():
         raise FlightError(f"{root}: not a directory")
     summary = _json(root / "summary.json")
-    fields_ll, nofly_ll = _areas(root / "plan.geojson")
+    fields_ll, nofly_ll, cells_ll = _areas(root / "plan.geojson")
     coords = np.vstack([np.asarray(p.exterior.coords) for p in fields_ll])
     frame = LocalFrame.around(coords[:, 0], coords[:, 1])
     field = shapely.union_all([_local(frame, p) for p in fields_ll])
     nofly = tuple(_local(frame, p) for p in nofly_ll)
     area = field.difference(shapely.union_all(nofly)) if nofly else field
+    cells = {
+        v: shapely.intersection(shapely.union_all([_local(frame, p) for p in ps]), area)
+        for v, ps in cells_ll.items()
+    }
     try:
         spacing = float(summary["lane_spacing_m"])
     except (KeyError, TypeError, ValueError):
@@ -191,6 +202,7 @@ def read_plan_dir(path: str | Path) -> PlanDir:
         field=field,
         nofly=nofly,
         area=area,
+        cells=cells,
         spacing_m=spacing,
         trigger_m=float(trigger),
         planned_coverage=summary.get(

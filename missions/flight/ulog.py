@@ -226,16 +226,18 @@ def read_flight(path: str | os.PathLike[str], *, need_photos: bool = True) -> Fl
     )
 
 
-def trim(src: str | os.PathLike[str], dst: str | os.PathLike[str], track_hz: float = 10.0) -> None:
-    """Write a smaller copy of a ULog: only `TOPICS`, the track thinned to `track_hz`
-    (for test data: the measures read the same figures from it)."""
+def trim(
+    src: str | os.PathLike[str], dst: str | os.PathLike[str], track_hz: float | None = None
+) -> None:
+    """Write a smaller copy of a ULog: only `TOPICS` (the measures read the same figures from
+    it), the track thinned to `track_hz` if given."""
     from pyulog import ULog
 
     src = Path(src)
     check_complete(src)
     log = ULog(str(src), message_name_filter_list=list(TOPICS))
     for d in log.data_list:
-        if d.name == "vehicle_global_position":
+        if d.name == "vehicle_global_position" and track_hz:
             t = d.data["timestamp"]
             keep = np.concatenate(([True], np.diff(np.floor(t / (1e6 / track_hz))) > 0))
             d.data = {k: v[keep] for k, v in d.data.items()}
