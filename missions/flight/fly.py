@@ -74,6 +74,7 @@ class VehicleLink:
         self.acks: dict[int, int] = {}  # command -> last result
         self.texts: list[str] = []
         self.mission_seq = -1
+        self._text_id = 0
         self._next_beat = 0.0
 
     def close(self) -> None:
@@ -163,7 +164,12 @@ class VehicleLink:
         elif kind == "COMMAND_ACK":
             self.acks[msg.command] = msg.result
         elif kind == "STATUSTEXT":
-            self.texts.append(msg.text.rstrip("\x00\t "))
+            text = msg.text.rstrip("\x00")
+            if msg.id and msg.chunk_seq and self._text_id == msg.id and self.texts:
+                self.texts[-1] += text  # a long text comes in chunks of 50 characters
+            else:
+                self.texts.append(text)
+            self._text_id = msg.id
         elif kind == "EXTENDED_SYS_STATE":
             self.landed_state = msg.landed_state
         elif kind == "MISSION_CURRENT":
@@ -233,6 +239,9 @@ def fly_sortie(
     the result."""
     res = SortieResult(inst.sysid, sortie)
     t0 = time.monotonic()
+    # PX4 checks a mission right after its upload and says why it rejects one on its console
+    # only ("Mission rejected: Landing waypoint/pattern required."): read from here on
+    offset = inst.console_size()
     open_link(inst).close()  # PX4 answers our port from now on: upload_team listens there
     up = upload_team({inst.sysid: list(items)}, [inst.url], set_current=True, timeout_s=20.0)[0]
     if not up.ok:
@@ -242,7 +251,7 @@ def fly_sortie(
     link = open_link(inst)
     closed_before = inst.console().count(LOG_CLOSED)
     try:
-        _fly(inst, link, res, sim_limit_s, planned_s, progress, arm_wait_s)
+        _fly(inst, link, res, offset, sim_limit_s, planned_s, progress, arm_wait_s)
         res.texts = link.texts
     finally:
         link.close()
@@ -256,13 +265,13 @@ def _fly(
     inst: Instance,
     link: VehicleLink,
     res: SortieResult,
+    offset: int,
     sim_limit_s: float,
     planned_s: float,
     progress: Progress | None,
     arm_wait_s: float,
 ) -> None:
     # ---- into AUTO.MISSION, then armed (a vehicle just landed may take a while to agree)
-    offset = inst.console_size()
     deadline = time.monotonic() + arm_wait_s
     while not link.armed:
         if time.monotonic() > deadline or not inst.alive():
@@ -270,7 +279,7 @@ def _fly(
             ack = link.acks.get(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM)
             if not why and ack is not None:
                 why = f"arming answered {_result_name(ack)}"
-            texts = "; ".join(link.texts[-3:])
+            texts = "; ".join(dict.fromkeys(t.strip() for t in link.texts[-6:]))
             res.error = (
                 "PX4 refused to arm: "
                 + (why or "no reason given")
