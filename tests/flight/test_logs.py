@@ -1,0 +1,127 @@
+"""Flight logs read offline: a committed SITL log of the small field, and broken files."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+from pyulog import ULog
+
+from missions.errors import MissionError
+from missions.flight import FlightError, flown
+from missions.flight.ulog import TOPICS, read_flight
+
+DATA = Path(__file__).resolve().parents[2] / "tests" / "data" / "flight-small"
+LOG = DATA / "vehicle-1-wind-5-from-west.ulg"  # PX4 v1.16 SITL, 5 m/s from the west, 12x
+
+
+@pytest.fixture
+def plan_dir(tmp_path: Path) -> Path:
+    """A copy of the small field's plan directory (flown writes into it)."""
+    out = tmp_path / "plan"
+    out.mkdir()
+    for name in ("summary.json", "plan.geojson", "vehicle-1.plan"):
+        shutil.copy(DATA / name, out / name)
+    return out
+
+
+def test_the_committed_log_reads() -> None:
+    log = read_flight(LOG)
+    assert log.sysid == 21  # PX4 SITL instance 20
+    assert log.armed and log.landed and log.mission_finished
+    assert log.photo_source == "camera_capture"
+    assert len(log.photo_t) == 65
+    assert 480 < log.flight_time_s < 510
+    # five transects: five camera-on items, each followed by its camera-off
+    assert [d > 0 for _, d in log.camera] == [True, False] * 5
+
+
+def test_flown_measures_the_committed_log(plan_dir: Path) -> None:
+    report = flown([LOG], plan_dir)
+    assert report["matched"].startswith("by MAV_SYS_ID in ascending order")
+    assert report["imaged_fraction_tolerant"] >= 0.999
+    assert 0.99 < report["imaged_fraction"] <= report["imaged_fraction_tolerant"]
+    assert report["imaged_fraction_track"] <= report["imaged_fraction"]
+    assert 0.5 < report["xte_rms_m"] < 2.0 and report["xte_max_m"] < 6.0
+    assert report["photos"] == 65 and report["planned_photos"] == 60
+    (v,) = report["vehicles"]
+    assert v["id"] == 1 and v["sysid"] == 21 and v["armed"] and v["landed"]
+    assert v["planned_flight_time_s"] == pytest.approx(442.6)
+    assert v["flight_time_s"] > v["planned_flight_time_s"]  # 5 m/s of wind costs time
+    assert 5000 < v["distance_m"] < 6500
+    on_disk = json.loads((plan_dir / "flown.json").read_text())
+    assert on_disk["imaged_fraction"] == report["imaged_fraction"]
+    doc = json.loads((plan_dir / "flown.geojson").read_text())
+    roles = {f["properties"]["role"] for f in doc["features"]}
+    assert {"track", "camera_on", "photos", "gap"} <= roles
+    lon, lat = doc["features"][0]["geometry"]["coordinates"][0]
+    assert 5.5 < lon < 5.7 and 52.0 < lat < 52.2  # lon/lat, not metres
+
+
+def test_logs_matched_by_given_sysids(plan_dir: Path) -> None:
+    report = flown([LOG], plan_dir, sysids={1: 21}, write=False)
+    assert report["matched"] == "by MAV_SYS_ID, as given"
+    with pytest.raises(FlightError, match="vehicle 1: 2 logs for 1 sortie"):
+        flown([LOG, LOG], plan_dir, write=False)
+
+
+def test_logs_without_sysids_go_by_order(tmp_path: Path, plan_dir: Path) -> None:
+    log = ULog(str(LOG), message_name_filter_list=list(TOPICS))
+    del log.initial_parameters["MAV_SYS_ID"]
+    anonymous = tmp_path / "anonymous.ulg"
+    log.write_ulog(str(anonymous))
+    assert read_flight(anonymous).sysid is None
+    report = flown([anonymous], plan_dir, write=False)
+    assert report["matched"].startswith("by order")
+    assert report["imaged_fraction"] == flown([LOG], plan_dir, write=False)["imaged_fraction"]
+
+
+def _expect_one_line(exc: pytest.ExceptionInfo, path: Path, words: str) -> None:
+    msg = str(exc.value)
+    assert "\n" not in msg and str(path) in msg and words in msg
+    assert isinstance(exc.value, MissionError)
+
+
+def test_a_file_that_is_not_a_ulog(tmp_path: Path, plan_dir: Path) -> None:
+    bad = tmp_path / "notes.ulg"
+    bad.write_text("not a flight log\n")
+    with pytest.raises(FlightError) as exc:
+        flown([bad], plan_dir)
+    _expect_one_line(exc, bad, "not a ULog")
+    assert not (plan_dir / "flown.json").exists()  # nothing half-written
+    empty = tmp_path / "empty.ulg"
+    empty.write_bytes(b"")
+    with pytest.raises(FlightError) as exc:
+        read_flight(empty)
+    _expect_one_line(exc, empty, "not a ULog")
+
+
+def test_a_truncated_log(tmp_path: Path, plan_dir: Path) -> None:
+    data = LOG.read_bytes()
+    cut = tmp_path / "cut.ulg"
+    cut.write_bytes(data[: len(data) // 2 + 7])
+    with pytest.raises(FlightError) as exc:
+        flown([cut], plan_dir)
+    _expect_one_line(exc, cut, "truncated")
+    assert not (plan_dir / "flown.json").exists()
+    head = tmp_path / "head.ulg"
+    head.write_bytes(data[:300])  # cut inside the definitions
+    with pytest.raises(FlightError) as exc:
+        read_flight(head)
+    _expect_one_line(exc, head, "truncated")
+
+
+def test_a_log_without_camera_events(tmp_path: Path) -> None:
+    log = ULog(str(LOG), message_name_filter_list=[t for t in TOPICS if "camera" not in t])
+    blind = tmp_path / "blind.ulg"
+    log.write_ulog(str(blind))
+    with pytest.raises(FlightError) as exc:
+        read_flight(blind)
+    _expect_one_line(exc, blind, "no camera events")
+
+
+def test_missing_plan_files(tmp_path: Path) -> None:
+    with pytest.raises(FlightError, match="summary.json"):
+        flown([LOG], tmp_path)

@@ -1,0 +1,94 @@
+"""The imaging measures on synthetic photos and tracks with known answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import LineString, Polygon, box
+
+from missions.flight import measure
+from missions.flight.report import wind_ne
+
+
+def _line_of_photos(xs: np.ndarray, y: float) -> np.ndarray:
+    return np.column_stack((xs, np.full(len(xs), y)))
+
+
+def test_a_line_of_photos_images_its_rectangle() -> None:
+    field = box(0, 0, 100, 50)
+    photos = _line_of_photos(np.arange(5.0, 100.0, 10.0), 25.0)  # trigger 10 m
+    lines = measure.photo_lines(photos, 10.0)
+    assert len(lines) == 1
+    assert lines[0].length == pytest.approx(100.0)  # 90 m of photos + 5 m at both ends
+    imaged = measure.footprint(lines, 50.0)
+    assert measure.imaged_fraction(imaged, field) == pytest.approx(1.0)
+    assert measure.gaps(field, imaged) == []
+
+
+def test_missing_photos_leave_a_gap() -> None:
+    field = box(0, 0, 100, 50)
+    xs = np.array([x for x in np.arange(5.0, 100.0, 10.0) if x not in (45.0, 55.0)])
+    photos = _line_of_photos(xs, 25.0)
+    runs = measure.photo_runs(photos, 10.0)
+    assert [len(r) for r in runs] == [4, 4]  # 30 m apart > 1.6 trigger distances
+    imaged = measure.footprint(measure.photo_lines(photos, 10.0), 50.0)
+    # runs 5..35 and 65..95, each extended by 5 m: 40..60 is left
+    assert measure.imaged_fraction(imaged, field) == pytest.approx(0.8)
+    holes = measure.gaps(field, imaged)
+    assert len(holes) == 1
+    assert holes[0].area == pytest.approx(20.0 * 50.0)
+    assert holes[0].symmetric_difference(box(40, 0, 60, 50)).area == pytest.approx(0, abs=1e-6)
+
+
+def test_photos_within_1_6_trigger_distances_are_one_run() -> None:
+    photos = _line_of_photos(np.array([0.0, 10.0, 26.0, 42.1]), 0.0)
+    assert [len(r) for r in measure.photo_runs(photos, 10.0)] == [3, 1]
+
+
+def test_a_lone_photo_lies_along_its_heading() -> None:
+    (line,) = measure.photo_lines(np.array([[0.0, 0.0]]), 10.0, headings=[math.pi / 2])
+    assert line.length == pytest.approx(10.0)
+    assert line.bounds == pytest.approx((0.0, -5.0, 0.0, 5.0))
+
+
+def test_a_seam_between_strips_closes_with_the_tolerant_strip() -> None:
+    field = box(0, 0, 100, 100)
+    xs = np.arange(5.0, 100.0, 10.0)
+    # lanes 50 m apart, the second flown 2 m off: a 2 m seam between strips that only touch
+    photos = np.vstack((_line_of_photos(xs, 25.0), _line_of_photos(xs, 77.0)))
+    lines = measure.photo_lines(photos, 10.0)
+    assert len(lines) == 2  # the jump between the lanes splits the runs
+    exact = measure.footprint(lines, 50.0)
+    assert measure.imaged_fraction(exact, field) == pytest.approx(0.98)
+    wide = measure.footprint(lines, 55.0)
+    assert measure.imaged_fraction(wide, field) == pytest.approx(1.0)
+
+
+def test_area_excludes_what_is_not_to_be_imaged() -> None:
+    hole = box(40, 10, 60, 40)
+    field = Polygon(box(0, 0, 100, 50).exterior.coords, [hole.exterior.coords[::-1]])
+    imaged = box(0, 0, 50, 50)  # holds 10 x 30 m of the hole
+    assert measure.imaged_fraction(imaged, field) == pytest.approx((2500 - 300) / (5000 - 600))
+
+
+def test_cross_track_is_measured_across_the_leg_even_past_its_ends() -> None:
+    legs = [LineString([(0, 0), (100, 0)])]
+    pts = np.array([[50.0, 3.0], [-20.0, -2.0], [110.0, 1.5]])
+    assert measure.cross_track(pts, legs) == pytest.approx([3.0, 2.0, 1.5])
+
+
+def test_track_pieces_follow_the_camera_intervals() -> None:
+    t = np.arange(0.0, 11.0)
+    xy = np.column_stack((t * 10.0, np.zeros_like(t)))
+    pieces = measure.split_by_time(t, xy, [(1.5, 4.0), (8.0, 20.0)])
+    assert [p.length for p in pieces] == pytest.approx([25.0, 20.0])
+    assert measure.points_in(t, [(1.5, 4.0)]).sum() == 3
+
+
+def test_wind_from_the_west_blows_east() -> None:
+    n, e = wind_ne(8.0, 270.0)
+    assert (n, e) == pytest.approx((0.0, 8.0), abs=1e-9)
+    n, e = wind_ne(5.0, 0.0)  # from the north: towards the south
+    assert (n, e) == pytest.approx((-5.0, 0.0), abs=1e-9)
