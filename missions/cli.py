@@ -382,7 +382,8 @@ def _vehicle_row(sysid: int) -> str:
 
 def cmd_upload(args: argparse.Namespace) -> int:
     """Upload vehicle-<k>.plan to each vehicle, read it back and compare."""
-    from missions.upload import load_plans, upload_team
+    from missions.formats import load_plans
+    from missions.link.mavlink import upload_team
 
     sysids = {}
     for text in args.sysid:
@@ -419,7 +420,7 @@ def cmd_upload(args: argparse.Namespace) -> int:
 
 def cmd_standin(args: argparse.Namespace) -> int:
     """Stand-in autopilots that take missions the way PX4 SITL vehicles do."""
-    from missions.standin import serve
+    from missions.link.standin import serve
 
     serve(args.vehicles, args.base_port, args.host, args.seconds)
     return 0

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -638,3 +639,71 @@ def plan_kml(
     return etree.tostring(kml, xml_declaration=True, encoding="UTF-8", pretty_print=True).decode(
         "utf-8"
     )
+
+
+# ----------------------------------------------------------------------------- an output directory
+
+
+def fence_from_plan(doc: Mapping[str, Any]) -> list[list[tuple[float, float]]]:
+    """The exclusion polygons ((lat, lon) rings) of a parsed QGroundControl .plan's geoFence."""
+    fence = doc.get("geoFence") or {}
+    rings = []
+    for k, poly in enumerate(fence.get("polygons") or []):
+        if not isinstance(poly, Mapping) or poly.get("inclusion", False):
+            continue  # inclusion fences are not no-fly zones
+        pts = poly.get("polygon")
+        if not isinstance(pts, list) or not all(isinstance(p, list) and len(p) >= 2 for p in pts):
+            raise MissionError(f"geoFence polygon {k}: 'polygon' is not a list of [lat, lon]")
+        rings.append([(float(p[0]), float(p[1])) for p in pts])
+    return rings
+
+
+_VEHICLE_PLAN = re.compile(r"vehicle-(\d+)(?:-sortie-(\d+))?\.plan")
+
+
+def load_plans(
+    out_dir: str | os.PathLike[str],
+    sysids: Mapping[int, int] | None = None,
+    sortie: int | None = None,
+) -> tuple[dict[int, list[MissionItem]], dict[int, list[list[tuple[float, float]]]]]:
+    """Read OUT_DIR/vehicle-<k>.plan for every k: (sysid -> items, sysid -> no-fly rings).
+
+    Vehicle k goes to sysid k unless `sysids` maps k to another id. A vehicle whose work was
+    split takes vehicle-<k>-sortie-<sortie>.plan; without `sortie` that is an error.
+    """
+    sysids = dict(sysids or {})
+    root = Path(out_dir)
+    if not root.is_dir():
+        raise MissionError(f"{root}: not a directory")
+    matches = [
+        (int(m.group(1)), None if m.group(2) is None else int(m.group(2)), p)
+        for p in root.iterdir()
+        if (m := _VEHICLE_PLAN.fullmatch(p.name)) and p.is_file()
+    ]
+    split = sorted({k for k, j, _ in matches if j is not None})
+    if split and sortie is None:
+        raise MissionError(
+            f"{root}: vehicle {split[0]}'s work is split into sorties; upload one with --sortie J"
+        )
+    # a vehicle flown in one sortie takes part in sortie 1 only
+    found = sorted(
+        (k, p) for k, j, p in matches if j == sortie or (j is None and sortie in (None, 1))
+    )
+    if not found:
+        what = f"sortie {sortie}" if sortie is not None else "vehicle-<k>.plan files"
+        raise MissionError(f"{root}: no {what}")
+    unknown = sorted(set(sysids) - {k for k, _ in found})
+    if unknown:
+        raise MissionError(f"--sysid names vehicle {unknown[0]}, but {root} has no such plan")
+    plans: dict[int, list[MissionItem]] = {}
+    fences: dict[int, list[list[tuple[float, float]]]] = {}
+    for k, path in found:
+        sysid = sysids.get(k, k)
+        if not 1 <= sysid <= 254:
+            raise MissionError(f"vehicle {k}: sysid {sysid} is not in 1..254")
+        if sysid in plans:
+            raise MissionError(f"two plans go to sysid {sysid}")
+        items, doc = read_plan_items(path)
+        plans[sysid] = items
+        fences[sysid] = fence_from_plan(doc)
+    return plans, fences

@@ -1,8 +1,8 @@
-"""Upload benchmark: missions.upload.upload_team against stand-in vehicles in their own processes.
+"""Upload benchmark: missions.link.mavlink.upload_team against stand-in vehicles in their own processes.
 
     .venv/bin/python tests/bench/bench_upload.py [--reps 5] [--profile] [--only NAME]
 
-Each stand-in (missions.standin.StandInVehicle: MAVSDK's MissionRawServer as an autopilot, PX4's
+Each stand-in (missions.link.standin.StandInVehicle: MAVSDK's MissionRawServer as an autopilot, PX4's
 0.25 s retry) runs in a process of its own, as a real vehicle does, and sends its MAVLink to a
 UDP port on 127.0.0.1 where we listen (udpin, as for PX4 SITL); one link per vehicle.
 
@@ -50,14 +50,16 @@ from missions.item import (  # noqa: E402
     NAV_WAYPOINT,
     MissionItem,
 )
-from missions.upload import Link, UploadResult, upload_team  # noqa: E402
+from missions.link.contract import UploadResult  # noqa: E402
+from missions.link.mavlink import Link, upload_team  # noqa: E402
 
 HOST = "127.0.0.1"
 TICKS = os.sysconf("SC_CLK_TCK")
 # One stand-in per process; it runs until its stdin closes.
 STANDIN = (
     "import sys\n"
-    "from missions.standin import StandInVehicle, quiet_mavsdk\n"
+    "from missions.link.mavsdk_log import quiet_mavsdk\n"
+    "from missions.link.standin import StandInVehicle\n"
     "quiet_mavsdk([])\n"
     "v = StandInVehicle(int(sys.argv[1]), 'udpout', int(sys.argv[2]))\n"
     "print('ready', flush=True)\n"

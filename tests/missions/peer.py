@@ -1,8 +1,8 @@
 """Vehicles and links for the upload tests, all on 127.0.0.1 and all closed by their owners.
 
-- `missions.standin.StandInVehicle` (the package's): a real mission server, MAVSDK's
+- `missions.link.standin.StandInVehicle` (the package's): a real mission server, MAVSDK's
   MissionRawServer on a Mavsdk configured as an autopilot; `received` gives what it accepted as
-  wire items, converted here on purpose (not with missions.upload_mavsdk's mapping, which the
+  wire items, converted here on purpose (not with missions.link.mavsdk_backend's mapping, which the
   tests check).
 - `FakeVehicle`: a minimal pymavlink vehicle on a plain UDP socket (or a TCP server) that sends
   heartbeats and answers the mission protocol as told: silently, with a NACK, with a tampered
@@ -17,7 +17,6 @@ from __future__ import annotations
 import contextlib
 import heapq
 import itertools
-import os
 import random
 import select
 import socket
@@ -26,12 +25,12 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-os.environ["MAVLINK20"] = "1"
+from pymavlink.dialects.v20 import common as mavlink2
 
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-from missions.standin import StandInVehicle, quiet_mavsdk  # noqa: E402
-from missions.upload import WireItem  # noqa: E402
+from missions.link.contract import WireItem
+from missions.link.mavsdk_log import quiet_mavsdk
+from missions.link.readback import px4_stored
+from missions.link.standin import StandInVehicle
 
 HOST = "127.0.0.1"
 MAVSDK_LOG: list[str] = []  # MAVSDK's warnings and errors, kept for failing tests to show
@@ -58,6 +57,14 @@ def _wire(it: Any) -> WireItem:
     )
 
 
+def _px4_stored(m: Any) -> Any:
+    """The MISSION_ITEM_INT as PX4 keeps it (and serves it on a readback)."""
+    k = px4_stored(_wire(m))
+    return mavlink2.MAVLink_mission_item_int_message(
+        m.target_system, m.target_component, *k[:-1], k.mission_type
+    )
+
+
 def received(
     vehicle: StandInVehicle, mission_type: int = 0, timeout_s: float = 5.0
 ) -> list[WireItem]:
@@ -68,7 +75,8 @@ def received(
 class FakeVehicle:
     """A minimal vehicle on a plain UDP socket bound to 127.0.0.1:`port` (ground station:
     udpout:127.0.0.1:port), or with `tcp` a TCP server there that takes one ground station
-    (tcp:127.0.0.1:port). It stores uploaded missions and serves them back, unless told:
+    (tcp:127.0.0.1:port). It stores uploaded missions as PX4 does (`px4_stored`) and serves them
+    back, unless told:
 
     silent: heartbeats only; nack_count: answer MISSION_COUNT with MISSION_ACK `nack`;
     nack_item=k: answer item k with `nack`; tamper(items) -> items: what the readback returns;
@@ -241,7 +249,7 @@ class FakeVehicle:
                 self._upload = None
                 self._ack(self.nack, msg.mission_type)
                 return
-            up["items"].append(msg)
+            up["items"].append(_px4_stored(msg))
             if len(up["items"]) < up["count"]:
                 self._request(len(up["items"]))
             else:

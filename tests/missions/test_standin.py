@@ -1,4 +1,4 @@
-"""Stand-in vehicles for a rehearsal: `missions.standin.serve`, uploaded to as an operator would.
+"""Stand-in vehicles for a rehearsal: `missions.link.standin.serve`, uploaded to as an operator would.
 
 All on 127.0.0.1, on free ports (never 14540, which a simulator may hold), bounded in time, and
 every stand-in stopped at the end.
@@ -31,8 +31,11 @@ from missions.item import (
     NAV_WAYPOINT,
     MissionItem,
 )
-from missions.standin import quiet_mavsdk, serve
-from missions.upload import compare, fence_items, to_wire, upload_team
+from missions.link.contract import fence_items, to_wire
+from missions.link.mavlink import upload_team
+from missions.link.mavsdk_log import quiet_mavsdk
+from missions.link.readback import compare
+from missions.link.standin import serve
 
 ROOT = Path(__file__).resolve().parents[2]
 NOFLY = [[(47.3990, 8.5460), (47.3995, 8.5460), (47.3995, 8.5468), (47.3990, 8.5468)]]
@@ -134,7 +137,7 @@ def test_serve_ends_after_its_seconds(base_port: int) -> None:
 
 
 def test_serve_as_a_process_stops_on_sigterm(base_port: int) -> None:
-    code = "import sys; from missions.standin import serve; serve(2, int(sys.argv[1]), seconds=60)"
+    code = "import sys; from missions.link.standin import serve; serve(2, int(sys.argv[1]), seconds=60)"
     proc = subprocess.Popen(
         [sys.executable, "-c", code, str(base_port)],
         cwd=ROOT,

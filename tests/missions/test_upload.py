@@ -1,6 +1,6 @@
 """Uploading missions over MAVLink, against real peers on 127.0.0.1.
 
-The vehicle side is MAVSDK's MissionRawServer (missions.standin.StandInVehicle) unless a test
+The vehicle side is MAVSDK's MissionRawServer (missions.link.standin.StandInVehicle) unless a test
 needs a vehicle that misbehaves on purpose (silent, NACK, tampered readback): a small pymavlink
 fake. Both backends run the same tests. Faults come from a UDP proxy between us and the peer.
 """
@@ -24,6 +24,7 @@ from peer import MAVSDK_LOG, FakeVehicle, TcpHangUp, UdpProxy, received
 from pymavlink.dialects.v20 import common as mavlink2
 
 from missions.errors import MissionError
+from missions.formats import fence_from_plan, load_plans
 from missions.item import (
     DO_LAND_START,
     DO_SET_CAM_TRIGG_DIST,
@@ -41,23 +42,19 @@ from missions.item import (
     NAV_WAYPOINT,
     MissionItem,
 )
-from missions.standin import StandInVehicle
-from missions.upload import (
-    Link,
+from missions.link.contract import (
     Timing,
     UploadError,
     UploadResult,
     WireItem,
-    compare,
-    download,
-    fence_from_plan,
     fence_items,
     from_wire,
-    load_plans,
     to_wire,
-    upload_team,
 )
-from missions.upload_mavsdk import _Gcs, mavsdk_url
+from missions.link.mavlink import Link, download, upload_team
+from missions.link.mavsdk_backend import _Gcs, mavsdk_url
+from missions.link.readback import PX4_STORES, compare, px4_stored
+from missions.link.standin import StandInVehicle
 
 VIAS = ["pymavlink", "mavsdk"]
 HOME = (47.397742, 8.545594, 488.0)
@@ -91,8 +88,9 @@ def survey(n: int, shift: float = 0.0) -> list[MissionItem]:
 
 
 def same_fields(got: list[WireItem], items: list[MissionItem], mtype: int = 0) -> None:
-    """What the peer holds equals what was planned, field by field (current aside)."""
-    sent = to_wire(items, mtype)
+    """What the peer holds equals what was planned as PX4 stores it, field by field (current
+    aside)."""
+    sent = [px4_stored(w) for w in to_wire(items, mtype)]
     assert len(got) == len(sent)
     for g, s in zip(got, sent, strict=True):
         for field in WireItem._fields:
@@ -204,6 +202,58 @@ def test_compare_names_the_item_and_field() -> None:
     assert "x sent" in compare(sent, [sent[0]._replace(x=sent[0].x + 1), *sent[1:]])
 
 
+# What PX4 v1.16 SITL read back of items with a value in every slot (measured 2026-12-22):
+# (command, sent param1-4, read param1-4).
+PX4_READBACK = [
+    (NAV_TAKEOFF, (15.0, 0.0, 0.0, math.nan), (0.0, 0.0, 0.0, math.nan)),
+    (NAV_TAKEOFF, (1.5, 2.5, 3.5, -45.0), (0.0, 0.0, 0.0, 315.0)),
+    (NAV_WAYPOINT, (0.3, 7.25, 400.0, 725.0), (0.3, 7.25, 0.0, 4.999971389770508)),
+    (NAV_WAYPOINT, (math.nan,) * 4, (math.nan, math.nan, 0.0, math.nan)),
+    (NAV_LOITER_TO_ALT, (1.5, 2.5, 3.5, -45.0), (1.0, 2.5, 0.0, 0.0)),
+    (NAV_LOITER_TO_ALT, (-1.0, 0.0, 1.0, 180.0), (0.0, 0.0, 0.0, 1.0)),
+    (NAV_LAND, (0.3, 7.25, 400.0, 725.0), (0.0, 7.0, 0.0, 4.999971389770508)),
+    (17, (1.5, 2.5, 3.5, -45.0), (0.0, 0.0, 3.5, 315.0)),  # NAV_LOITER_UNLIM
+    (19, (0.3, 7.25, 400.0, 725.0), (0.3, 1.0, 400.0, 1.0)),  # NAV_LOITER_TIME
+    (177, (1.5, 2.5, 3.5, -45.0), (1.0, 2.0, 3.5, -45.0)),  # DO_JUMP
+    (DO_SET_CAM_TRIGG_DIST, (0.3, 7.25, 400.0, 725.0), (0.3, 7.25, 400.0, 725.0)),
+]
+
+
+@pytest.mark.parametrize(("command", "sent", "read"), PX4_READBACK)
+def test_px4_storage_as_measured_and_compare_accepts_it(
+    command: int, sent: tuple[float, ...], read: tuple[float, ...]
+) -> None:
+    positional = command not in (177, DO_SET_CAM_TRIGG_DIST)
+    item = MissionItem(command, sent, 47.39, 8.54, 55.5, 3 if positional else 2)
+    (w,) = to_wire([item])
+    got = w._replace(param1=read[0], param2=read[1], param3=read[2], param4=read[3])
+    kept = px4_stored(w)
+    for name in ("param1", "param2", "param3", "param4"):
+        a, b = getattr(kept, name), getattr(got, name)
+        assert a == pytest.approx(b, abs=1e-4) or (math.isnan(a) and math.isnan(b)), name
+    assert compare([w], [got]) is None  # what PX4 keeps
+    assert compare([w], [w]) is None  # what an echo keeps
+    # A real difference still shows, in a field PX4 keeps as in one it normalises.
+    assert "z sent" in compare([w], [got._replace(z=got.z + 0.5)])
+    assert "param4 sent" in compare([w], [got._replace(param4=123.0)])
+
+
+def test_compare_px4_fence_and_dropped_fields() -> None:
+    fence = to_wire(fence_items(NOFLY), MISSION_TYPE_FENCE)
+    # PX4 reads fence vertices back in the global frame, without autocontinue or params 2-4.
+    px4 = [w._replace(frame=5, autocontinue=0) for w in fence]
+    assert compare(fence, px4, "fence") is None
+    assert "x sent" in compare(fence, [px4[0]._replace(x=px4[0].x + 1), *px4[1:]], "fence")
+    assert "param1 sent" in compare(fence, [px4[0]._replace(param1=5.0), *px4[1:]], "fence")
+    # A takeoff whose pitch came back as neither what was sent nor what PX4 keeps.
+    (t,) = to_wire([MissionItem(NAV_TAKEOFF, (15.0, 0.0, 0.0, 0.0), 47.39, 8.54, 60.0)])
+    err = compare([t], [t._replace(param1=7.0)])
+    assert err is not None and "param1 sent 15.0 (PX4 keeps 0.0), read 7.0" in err
+    # Order matters: two items swapped are a difference.
+    sent = to_wire(survey(12))
+    assert compare(sent, [sent[1], sent[0], *sent[2:]]) is not None
+
+
 def test_fence_items_and_plan_fences() -> None:
     ring = [*NOFLY[0], NOFLY[0][0]]  # closed: the repeated vertex is dropped
     items = fence_items([ring])
@@ -303,8 +353,9 @@ def test_upload_plan_to_peer_and_verify(
     for g, obj in zip(received(peer), doc["mission"]["items"], strict=True):
         p = [math.nan if v is None else v for v in obj["params"]]
         assert g.command == obj["command"] and g.autocontinue == int(obj["autoContinue"])
+        rules = PX4_STORES.get(g.command, (lambda v: v,) * 4)
         for k, name in enumerate(("param1", "param2", "param3", "param4")):
-            assert getattr(g, name) == pytest.approx(p[k], nan_ok=True, rel=1e-7)
+            assert getattr(g, name) == pytest.approx(rules[k](p[k]), nan_ok=True, rel=1e-7)
         if obj["frame"] == FRAME_GLOBAL_RELATIVE_ALT:
             assert (g.x, g.y) == (round(p[4] * 1e7), round(p[5] * 1e7))
             assert g.frame == FRAME_GLOBAL_RELATIVE_ALT_INT

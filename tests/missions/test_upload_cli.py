@@ -12,8 +12,8 @@ from peer import MAVSDK_LOG, TcpHangUp
 
 from missions.formats import read_plan_items, write_plan
 from missions.item import NAV_LAND, NAV_TAKEOFF, NAV_WAYPOINT, MissionItem
-from missions.standin import StandInVehicle
-from missions.upload import to_wire
+from missions.link.contract import to_wire
+from missions.link.standin import StandInVehicle
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 EXE = Path(sys.executable).with_name("swathwing")

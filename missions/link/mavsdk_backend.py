@@ -1,10 +1,10 @@
 """The second upload backend: MAVSDK's MissionRaw (mavsdk 4.x native binding).
 
-Same contract as the pymavlink backend in `missions.upload`: every vehicle found by its heartbeat
-sysid, mission (and fence) uploaded, read back and compared on the wire values; a vehicle is ok
-only if the readback equals what was sent. MAVSDK runs the protocol itself (its own timeouts and
-retries); it reports a vehicle's NACK as a MissionRawResult, named here after the MAV_MISSION_*
-result it stands for.
+Same contract (`missions.link.contract`) as the pymavlink backend (`missions.link.mavlink`):
+every vehicle found by its heartbeat sysid, mission (and fence) uploaded, read back and compared
+on the wire values; a vehicle is ok only if the readback matches what was sent. MAVSDK runs the
+protocol itself (its own timeouts and retries); it reports a vehicle's NACK as a
+MissionRawResult, named here after the MAV_MISSION_* result it stands for.
 """
 
 from __future__ import annotations
@@ -27,16 +27,16 @@ from mavsdk.plugins.mission_raw import (
 
 from missions.errors import MissionError
 from missions.item import MISSION_TYPE_FENCE, MISSION_TYPE_MISSION
-from missions.standin import quiet_mavsdk
-from missions.upload import (
+from missions.link.contract import (
     GCS_COMPID,
     GCS_SYSID,
     UploadError,
     UploadResult,
     WireItem,
-    compare,
     per_vehicle,
 )
+from missions.link.mavsdk_log import quiet_mavsdk
+from missions.link.readback import compare
 
 # What MAVSDK makes of the vehicle's MAV_MISSION_* NACKs (MAVSDK's mission transfer code).
 _NACK_OF = {
@@ -312,7 +312,7 @@ def upload_team_mavsdk(
     reporters: Mapping[int, Any],
     give_up_s: float,
 ) -> list[UploadResult]:
-    """`missions.upload.upload_team` with via="mavsdk" (call that; this takes checked input)."""
+    """`upload_team` of `missions.link.mavlink` with via="mavsdk" (this takes checked input)."""
     gcs = _Gcs(urls)
     try:
         deadline = time.monotonic() + timeout_s

@@ -2,27 +2,32 @@
 
 A `StandInVehicle` is MAVSDK's MissionRawServer on a Mavsdk configured as an AUTOPILOT component:
 it sends 1 Hz heartbeats as its sysid, takes mission and fence uploads, serves them back for the
-readback, and keeps what it accepted. `serve` runs a team of them laid out like PX4 SITL's
-multi-vehicle setup, so that `swathwing upload` can be tried without an aircraft or a simulator.
+readback, and keeps what it accepted. Like PX4 it keeps each item as PX4 v1.16 stores it (a
+takeoff's pitch dropped, headings wrapped: `missions.link.readback.px4_stored`): MAVSDK's server
+keeps items as received, so a small relay in front of it hands it the items so, and a readback
+from a stand-in differs from what was sent exactly where one from PX4 does. `serve` runs a team
+of them laid out like PX4 SITL's multi-vehicle setup, so that `swathwing upload` can be tried
+without an aircraft or a simulator.
 
-MAVSDK prints its log to stdout on its own; `quiet_mavsdk` is the caller's choice to stop that
-(and the one place in the package that installs MAVSDK's process-wide log hook).
+MAVSDK prints its log to stdout on its own; `missions.link.mavsdk_log.quiet_mavsdk` is the
+caller's choice to stop that.
 """
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
+import select
 import signal
 import socket
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from types import FrameType
 from typing import Literal, TextIO
 
-from mavsdk import ComponentType, Configuration, LogLevel, Mavsdk, log_subscribe
+from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.cmavsdk_loader import _cmavsdk_lib
 from mavsdk.plugins.mission_raw_server import MissionItem as ServerItem
 from mavsdk.plugins.mission_raw_server import (
@@ -30,8 +35,12 @@ from mavsdk.plugins.mission_raw_server import (
     MissionRawServer,
     MissionRawServerResult,
 )
+from pymavlink.dialects.v20 import common as mavlink2
 
 from missions.errors import MissionError
+from missions.link.contract import WireItem
+from missions.link.mavsdk_log import quiet_mavsdk
+from missions.link.readback import px4_stored
 
 HOST = "127.0.0.1"
 PX4_SITL_PORT = 14540  # PX4 SITL instance i sends its API link to UDP 14540 + i
@@ -46,47 +55,6 @@ as MAVSDK's MissionRawServer items (the MISSION_ITEM_INT fields as received)."""
 _KIND = {0: "mission", 1: "fence", 2: "rally points"}
 
 
-_log_lock = threading.Lock()  # taken by the hook, so never while calling into MAVSDK
-_install_lock = threading.Lock()
-_keeps: list[list[str]] = []
-_hidden: set[str] = set()
-_hooked = False
-
-
-def _log_hook(level: LogLevel, message: str, file: str | None, line: int) -> bool:
-    """MAVSDK's log callback (from any thread): True stops MAVSDK printing the line itself."""
-    if level < LogLevel.WARN:
-        return True
-    with _log_lock:
-        for keep in _keeps:
-            keep.append(f"{level.name}: {message}")
-            del keep[:-200]
-        return bool(_keeps) or message.startswith(tuple(_hidden))
-
-
-def quiet_mavsdk(keep: list[str] | None = None, *, hide: Sequence[str] = ()) -> None:
-    """Stop MAVSDK's own printing of its debug and info lines, process-wide.
-
-    MAVSDK has one log hook per process: this is the one place that installs it (once), and
-    every call adds to what it does, undoing nothing an earlier call asked for, so callers do
-    not override each other (the stand-ins, the MAVSDK upload backend, the tests).
-
-    Warnings and errors are still printed by MAVSDK, but not those that start with one of the
-    `hide` prefixes. With `keep`, none is printed: each is appended to `keep` instead (its last
-    200 kept), e.g. for a test to show when it fails. Several lists may keep them, each gets
-    every line; passing the same list again changes nothing.
-    """
-    global _hooked
-    with _log_lock:
-        if keep is not None and all(k is not keep for k in _keeps):
-            _keeps.append(keep)
-        _hidden.update(hide)
-    with _install_lock:
-        if not _hooked:
-            log_subscribe(_log_hook)
-            _hooked = True
-
-
 def _set_timeout(mavsdk: Mavsdk, seconds: float) -> None:
     # Mavsdk::set_timeout_s, which the Python binding does not wrap (yet): call the C API.
     lib = _cmavsdk_lib
@@ -95,11 +63,83 @@ def _set_timeout(mavsdk: Mavsdk, seconds: float) -> None:
     lib.mavsdk_set_timeout_s(mavsdk._handle, seconds)
 
 
-def _free_udp_port(host: str) -> int:
-    """A UDP port on `host` that was free a moment ago (bind port 0, read it back)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind((host, 0))
-        return s.getsockname()[1]
+class _Px4Storage:
+    """A UDP relay between the ground station and MAVSDK's mission server that rewrites each
+    uploaded MISSION_ITEM_INT to what PX4 stores of it (same sender, sequence number and
+    fields otherwise); every other datagram passes as it came.
+
+    The ground station talks to `outer` (bound to `listen`, or sending to `gcs`); the server
+    talks to `inner` (MAVSDK connects udpout to `inner_port`).
+    """
+
+    def __init__(
+        self, host: str, listen: int | None = None, gcs: tuple[str, int] | None = None
+    ) -> None:
+        self._outer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._inner = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._outer.bind((host, listen or 0))
+            self._inner.bind((host, 0))
+        except OSError as e:
+            self._outer.close()
+            self._inner.close()
+            raise MissionError(f"stand-in cannot bind UDP {host}:{listen}: {e}") from e
+        self.port = self._outer.getsockname()[1]
+        self.inner_port = self._inner.getsockname()[1]
+        self._gcs = gcs
+        self._server: tuple[str, int] | None = None
+        self._parser = mavlink2.MAVLink(None)
+        self._parser.robust_parsing = True
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="px4 storage", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        """Stop relaying and close both sockets. Idempotent."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+        self._outer.close()
+        self._inner.close()
+
+    def _stored(self, data: bytes) -> bytes:
+        msgs = self._parser.parse_buffer(data) or []
+        if not any(m.get_type() == "MISSION_ITEM_INT" for m in msgs):
+            return data
+        out = []
+        for m in msgs:
+            if m.get_type() != "MISSION_ITEM_INT":
+                out.append(bytes(m.get_msgbuf()))
+                continue
+            w = WireItem(*(getattr(m, f) for f in WireItem._fields))
+            k = px4_stored(w)
+            enc = mavlink2.MAVLink(
+                None, srcSystem=m.get_srcSystem(), srcComponent=m.get_srcComponent()
+            )
+            enc.seq = m.get_seq()
+            kept = mavlink2.MAVLink_mission_item_int_message(
+                m.target_system, m.target_component, *k[:-1], k.mission_type
+            )
+            out.append(bytes(kept.pack(enc)))
+        return b"".join(out)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                ready, _, _ = select.select([self._outer, self._inner], [], [], 0.05)
+                for sock in ready:
+                    data, addr = sock.recvfrom(65536)
+                    if sock is self._inner:
+                        self._server = addr
+                        if self._gcs is not None:
+                            self._outer.sendto(data, self._gcs)
+                    else:
+                        self._gcs = addr
+                        if self._server is not None:
+                            self._inner.sendto(self._stored(data), self._server)
+            except OSError:
+                if self._stop.is_set():
+                    return
 
 
 class StandInVehicle:
@@ -125,17 +165,18 @@ class StandInVehicle:
         if not 1 <= sysid <= 254:
             raise MissionError(f"sysid {sysid} is not in 1..254")
         if mode == "udpin":
-            self.port = _free_udp_port(host) if port is None else port
-            url = f"udpin://{host}:{self.port}"
+            self._relay = _Px4Storage(host, listen=port)
+            self.port = self._relay.port
             self.gcs_url = f"udpout:{host}:{self.port}"
         elif mode == "udpout":
             if port is None:
                 raise MissionError("a udpout stand-in needs the port to send to")
+            self._relay = _Px4Storage(host, gcs=(host, port))
             self.port = port
-            url = f"udpout://{host}:{port}"
             self.gcs_url = f"udpin:{host}:{port}"
         else:
             raise MissionError(f"unknown stand-in mode {mode!r} (udpin or udpout)")
+        url = f"udpout://{host}:{self._relay.inner_port}"
         self.sysid = sysid
         self._on_plan = on_plan
         self._plans: Plans = {}
@@ -154,6 +195,7 @@ class StandInVehicle:
             self._server.subscribe_incoming_mission(self._incoming)
         except BaseException:
             self._mavsdk.destroy()
+            self._relay.close()
             raise
 
     def __enter__(self) -> StandInVehicle:
@@ -198,8 +240,9 @@ class StandInVehicle:
             return {t: list(p) for t, p in self._plans.items()}
 
     def close(self) -> None:
-        """Stop MAVSDK: its threads and sockets. Idempotent."""
+        """Stop MAVSDK and the relay: their threads and sockets. Idempotent."""
         self._mavsdk.destroy()
+        self._relay.close()
 
 
 def _describe(sysid: int, items: list[ServerItem]) -> str:

@@ -17,71 +17,40 @@ worker thread. `upload_team` is what the CLI calls; `download` reads one vehicle
 from __future__ import annotations
 
 import contextlib
-import math
-import os
 import queue
-import re
 import socket
-import struct
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Literal, NamedTuple
+from typing import Any, Literal
 
-# Must be set before pymavlink is imported: mavutil picks the wire protocol from it.
-os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
 
-from pymavlink import mavutil  # noqa: E402
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-# If pymavlink was imported earlier (MAVLink 1), the environment and mavutil's dialect now
-# disagree, and mavutil's users (mavwp too) would mix the two: bring mavutil in line.
-mavutil.set_dialect("common")
-
-from missions.errors import MissionError  # noqa: E402
-from missions.item import (  # noqa: E402
-    FRAME_GLOBAL,
-    FRAME_GLOBAL_INT,
-    FRAME_GLOBAL_RELATIVE_ALT,
-    FRAME_GLOBAL_RELATIVE_ALT_INT,
-    FRAME_GLOBAL_TERRAIN_ALT,
-    FRAME_GLOBAL_TERRAIN_ALT_INT,
-    MISSION_TYPE_FENCE,
-    MISSION_TYPE_MISSION,
-    NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
-    MissionItem,
+from missions.errors import MissionError
+from missions.item import MISSION_TYPE_FENCE, MISSION_TYPE_MISSION, MissionItem
+from missions.link.contract import (
+    GCS_COMPID,
+    GCS_SYSID,
+    INT_FRAME,
+    KIND,
+    Progress,
+    Reporter,
+    Ring,
+    Timing,
+    UploadError,
+    UploadResult,
+    WireItem,
+    command_name,
+    fence_items,
+    from_wire,
+    per_vehicle,
+    to_wire,
 )
+from missions.link.readback import compare
 
-GCS_SYSID = 255
-GCS_COMPID = mavlink2.MAV_COMP_ID_MISSIONPLANNER  # 190
 HEARTBEAT_PERIOD_S = 1.0
 DEFAULT_SERIAL_BAUD = 57600  # SiK telemetry radios
-
-Ring = Sequence[tuple[float, float]]
-"""A polygon ring as (lat, lon) vertices in degrees, listed once or closed."""
-
-Progress = Callable[[int, str, int, int], None]
-"""progress(sysid, stage, done, total). Stages, in order: "connect" (0/0 until the vehicle's
-heartbeat, then 1/1), "upload" and "verify" (items done of mission + fence items), then "done" or
-"failed". Calls are serialised (never two at once), so a renderer need not be thread-safe."""
-
-# frame -> its _INT variant (x/y as degE7 integers); other frames go on the wire unchanged.
-_INT_FRAME = {
-    FRAME_GLOBAL: FRAME_GLOBAL_INT,
-    FRAME_GLOBAL_RELATIVE_ALT: FRAME_GLOBAL_RELATIVE_ALT_INT,
-    FRAME_GLOBAL_TERRAIN_ALT: FRAME_GLOBAL_TERRAIN_ALT_INT,
-    FRAME_GLOBAL_INT: FRAME_GLOBAL_INT,
-    FRAME_GLOBAL_RELATIVE_ALT_INT: FRAME_GLOBAL_RELATIVE_ALT_INT,
-    FRAME_GLOBAL_TERRAIN_ALT_INT: FRAME_GLOBAL_TERRAIN_ALT_INT,
-}
-# _INT frame -> the frame MissionItem and the .plan use.
-_PLAIN_FRAME = {
-    FRAME_GLOBAL_INT: FRAME_GLOBAL,
-    FRAME_GLOBAL_RELATIVE_ALT_INT: FRAME_GLOBAL_RELATIVE_ALT,
-    FRAME_GLOBAL_TERRAIN_ALT_INT: FRAME_GLOBAL_TERRAIN_ALT,
-}
 
 _MISSION_MESSAGES = frozenset(
     {
@@ -98,304 +67,11 @@ _MISSION_MESSAGES = frozenset(
 )
 
 
-class UploadError(MissionError):
-    """A mission transfer failed: timeout, a vehicle's NACK, or a readback that differs."""
-
-
-@dataclass(frozen=True)
-class Timing:
-    """Mission protocol timeouts (MAVLink's defaults) and when to give up on a silent vehicle.
-
-    MISSION_COUNT waits `first_s` for the first request (the vehicle may be preparing its
-    storage) and is resent up to `retries` times: a vehicle that never answers fails after
-    `give_up_s` = (retries + 1) * first_s. Every other request (REQUEST_LIST, REQUEST_INT,
-    CLEAR_ALL, SET_CURRENT: cheap and idempotent for the vehicle) is resent every `item_s` until
-    the vehicle answers or has been silent for `give_up_s`. During an upload the vehicle drives:
-    it asks again for what it missed, on its own timer (PX4 every 0.25 s, MAVSDK 0.5 s); resending
-    items there would only restart that timer, so we wait, and restart the transfer with a new
-    MISSION_COUNT after 2 * first_s of silence (the vehicle has likely given up: PX4 does at 5 s).
-    A lost final ACK is waited for (retries + 1) * item_s, resending the last item (PX4 acks a
-    repeated last item again); after that the readback decides. A readback the vehicle drops
-    (MAVSDK's server gives up after 5 requests of one item) is started again after 2 * first_s
-    of silence, at most `retries` times.
-    """
-
-    first_s: float = 1.5
-    item_s: float = 0.25
-    retries: int = 5
-
-    @property
-    def give_up_s(self) -> float:
-        """Silence after which an exchange fails."""
-        return (self.retries + 1) * self.first_s
-
-
-@dataclass(frozen=True)
-class UploadResult:
-    """What happened to one vehicle: `ok` only if its whole mission (and fence) read back equal."""
-
-    sysid: int
-    ok: bool
-    items: int  # mission items in the plan
-    seconds: float  # clear + upload + readback + set current, after the heartbeat was heard
-    error: str | None = None
-    fence_items: int = 0
-    link: str = ""  # the connection the vehicle was found on
-
-
-class WireItem(NamedTuple):
-    """A mission item as MISSION_ITEM_INT carries it (params and z float32, x/y int32)."""
-
-    seq: int
-    frame: int
-    command: int
-    current: int
-    autocontinue: int
-    param1: float
-    param2: float
-    param3: float
-    param4: float
-    x: int
-    y: int
-    z: float
-    mission_type: int
-
-
-# ----------------------------------------------------------------------------- wire values
-
-_FLOATS = struct.Struct("<5f")  # param1-4 and z as float32
-
-
-def _f32(value: float, what: str) -> float:
-    try:
-        return struct.unpack("<f", struct.pack("<f", float(value)))[0]
-    except (OverflowError, struct.error) as e:
-        raise MissionError(f"{what} = {value!r} does not fit a float32") from e
-
-
-def _int32(value: float, scale: float, seq: int, name: str) -> int:
-    v = round(value * scale)
-    if not -(2**31) <= v < 2**31:
-        raise MissionError(
-            f"item {seq} {name} = {value!r} does not fit the int32 of MISSION_ITEM_INT"
-        )
-    return v
-
-
-def _xy(value: float, frame: int, seq: int, name: str) -> int:
-    if frame in _INT_FRAME:
-        if not math.isfinite(value):
-            raise MissionError(
-                f"item {seq} {name} is {value!r}: a global-frame item needs a position"
-            )
-        return _int32(value, 1e7, seq, name)
-    # Non-global frames (MAV_FRAME_MISSION: DO_ items) carry param5/6 as plain integers; NaN is
-    # "unused" there and int32 has no NaN, so it goes as 0.
-    return _int32(value, 1.0, seq, name) if math.isfinite(value) else 0
-
-
-def to_wire(
-    items: Sequence[MissionItem], mission_type: int = MISSION_TYPE_MISSION
-) -> list[WireItem]:
-    """The MISSION_ITEM_INT values for these items (frames as their _INT variants)."""
-    out = []
-    for seq, it in enumerate(items):
-        frame = _INT_FRAME.get(int(it.frame), int(it.frame))
-        try:
-            p1, p2, p3, p4, z = _FLOATS.unpack(_FLOATS.pack(*it.params, it.alt))
-        except (OverflowError, struct.error):
-            # One of them does not fit: name it (the error message is only built here).
-            for k, v in enumerate(it.params):
-                _f32(v, f"item {seq} param{k + 1}")
-            _f32(it.alt, f"item {seq} altitude")
-            raise
-        out.append(
-            WireItem(
-                seq=seq,
-                frame=frame,
-                command=int(it.command),
-                # The first item is marked current, as QGroundControl does (MAVSDK insists).
-                current=int(seq == 0),
-                autocontinue=int(bool(it.autocontinue)),
-                param1=p1,
-                param2=p2,
-                param3=p3,
-                param4=p4,
-                x=_xy(it.lat, frame, seq, "latitude"),
-                y=_xy(it.lon, frame, seq, "longitude"),
-                z=z,
-                mission_type=mission_type,
-            )
-        )
-    return out
-
-
-def from_wire(w: WireItem) -> MissionItem:
-    """The MissionItem a wire item stands for (frames back to the plain variants of the .plan)."""
-    frame = _PLAIN_FRAME.get(w.frame, w.frame)
-    scale = 1e-7 if w.frame in _INT_FRAME else 1.0
-    return MissionItem(
-        command=w.command,
-        params=(w.param1, w.param2, w.param3, w.param4),
-        lat=w.x * scale,
-        lon=w.y * scale,
-        alt=w.z,
-        frame=frame,
-        autocontinue=bool(w.autocontinue),
-    )
-
-
-def _same(a: float, b: float) -> bool:
-    return a == b or (math.isnan(a) and math.isnan(b))
-
-
-def _command_name(command: int) -> str:
-    entry = mavlink2.enums["MAV_CMD"].get(command)
-    return entry.name.removeprefix("MAV_CMD_") if entry else f"command {command}"
-
-
-def _identical(s: WireItem, g: WireItem) -> bool:
-    """A quick yes: the same fields and float bits (a no is left to the field-by-field check,
-    which also takes -0.0 for 0.0 and any NaN for NaN)."""
-    try:
-        return (
-            g.command == s.command
-            and g.x == s.x
-            and g.y == s.y
-            and g.autocontinue == s.autocontinue
-            and _INT_FRAME.get(g.frame, g.frame) == s.frame
-            and _FLOATS.pack(s.param1, s.param2, s.param3, s.param4, s.z)
-            == _FLOATS.pack(g.param1, g.param2, g.param3, g.param4, g.z)
-        )
-    except (OverflowError, struct.error):
-        return False
-
-
-def compare(sent: Sequence[WireItem], got: Sequence[WireItem], what: str = "mission") -> str | None:
-    """None if the vehicle holds exactly what was sent, else where and how it differs."""
-    if len(got) != len(sent):
-        return f"{what} readback has {len(got)} items, {len(sent)} were sent"
-    for s, g in zip(sent, got, strict=True):
-        if _identical(s, g):
-            continue
-        diffs = []
-        if _INT_FRAME.get(g.frame, g.frame) != s.frame:
-            diffs.append(f"frame sent {s.frame}, read {g.frame}")
-        for field in ("command", "autocontinue", "x", "y"):
-            if getattr(g, field) != getattr(s, field):
-                diffs.append(f"{field} sent {getattr(s, field)}, read {getattr(g, field)}")
-        for field in ("param1", "param2", "param3", "param4", "z"):
-            a, b = getattr(s, field), _f32(getattr(g, field), field)
-            if not _same(a, b):
-                diffs.append(f"{field} sent {a!r}, read {b!r}")
-        if diffs:
-            return (
-                f"{what} readback differs at item {s.seq} ({_command_name(s.command)}): "
-                + "; ".join(diffs)
-            )
-    return None
-
-
-# ----------------------------------------------------------------------------- fences and plans
-
-
-def fence_items(polygons: Sequence[Ring]) -> list[MissionItem]:
-    """FENCE items for no-fly polygons: one NAV_FENCE_POLYGON_VERTEX_EXCLUSION per vertex."""
-    out = []
-    for k, ring in enumerate(polygons):
-        pts = [(float(p[0]), float(p[1])) for p in ring]
-        if len(pts) > 1 and pts[0] == pts[-1]:
-            pts.pop()  # the protocol lists each vertex once
-        if len(pts) < 3:
-            raise MissionError(f"no-fly zone {k} has {len(pts)} distinct vertices; at least 3")
-        for lat, lon in pts:
-            if not (-90 <= lat <= 90 and -180 <= lon <= 180):
-                raise MissionError(f"no-fly zone {k}: vertex ({lat}, {lon}) is not a lat/lon")
-            out.append(
-                MissionItem(
-                    command=NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
-                    params=(float(len(pts)), 0.0, 0.0, 0.0),
-                    lat=lat,
-                    lon=lon,
-                    alt=0.0,
-                    frame=FRAME_GLOBAL,
-                )
-            )
-    return out
-
-
-def fence_from_plan(doc: Mapping[str, Any]) -> list[list[tuple[float, float]]]:
-    """The exclusion polygons ((lat, lon) rings) of a parsed QGroundControl .plan's geoFence."""
-    fence = doc.get("geoFence") or {}
-    rings = []
-    for k, poly in enumerate(fence.get("polygons") or []):
-        if not isinstance(poly, Mapping) or poly.get("inclusion", False):
-            continue  # inclusion fences are not no-fly zones
-        pts = poly.get("polygon")
-        if not isinstance(pts, list) or not all(isinstance(p, list) and len(p) >= 2 for p in pts):
-            raise MissionError(f"geoFence polygon {k}: 'polygon' is not a list of [lat, lon]")
-        rings.append([(float(p[0]), float(p[1])) for p in pts])
-    return rings
-
-
-_VEHICLE_PLAN = re.compile(r"vehicle-(\d+)(?:-sortie-(\d+))?\.plan")
-
-
-def load_plans(
-    out_dir: str | os.PathLike[str],
-    sysids: Mapping[int, int] | None = None,
-    sortie: int | None = None,
-) -> tuple[dict[int, list[MissionItem]], dict[int, list[list[tuple[float, float]]]]]:
-    """Read OUT_DIR/vehicle-<k>.plan for every k: (sysid -> items, sysid -> no-fly rings).
-
-    Vehicle k goes to sysid k unless `sysids` maps k to another id. A vehicle whose work was
-    split takes vehicle-<k>-sortie-<sortie>.plan; without `sortie` that is an error.
-    """
-    from missions.formats import read_plan_items
-
-    sysids = dict(sysids or {})
-    root = Path(out_dir)
-    if not root.is_dir():
-        raise MissionError(f"{root}: not a directory")
-    matches = [
-        (int(m.group(1)), None if m.group(2) is None else int(m.group(2)), p)
-        for p in root.iterdir()
-        if (m := _VEHICLE_PLAN.fullmatch(p.name)) and p.is_file()
-    ]
-    split = sorted({k for k, j, _ in matches if j is not None})
-    if split and sortie is None:
-        raise MissionError(
-            f"{root}: vehicle {split[0]}'s work is split into sorties; upload one with --sortie J"
-        )
-    # a vehicle flown in one sortie takes part in sortie 1 only
-    found = sorted(
-        (k, p) for k, j, p in matches if j == sortie or (j is None and sortie in (None, 1))
-    )
-    if not found:
-        what = f"sortie {sortie}" if sortie is not None else "vehicle-<k>.plan files"
-        raise MissionError(f"{root}: no {what}")
-    unknown = sorted(set(sysids) - {k for k, _ in found})
-    if unknown:
-        raise MissionError(f"--sysid names vehicle {unknown[0]}, but {root} has no such plan")
-    plans: dict[int, list[MissionItem]] = {}
-    fences: dict[int, list[list[tuple[float, float]]]] = {}
-    for k, path in found:
-        sysid = sysids.get(k, k)
-        if not 1 <= sysid <= 254:
-            raise MissionError(f"vehicle {k}: sysid {sysid} is not in 1..254")
-        if sysid in plans:
-            raise MissionError(f"two plans go to sysid {sysid}")
-        items, doc = read_plan_items(path)
-        plans[sysid] = items
-        fences[sysid] = fence_from_plan(doc)
-    return plans, fences
-
-
 # ----------------------------------------------------------------------------- links
 
 
 def _open(url: str) -> Any:
-    kw = dict(source_system=GCS_SYSID, source_component=GCS_COMPID, dialect="common")
+    kw: dict[str, Any] = dict(source_system=GCS_SYSID, source_component=GCS_COMPID)
     # A refused tcp: connection is reported at once, by us: pymavlink's retries sleep a second
     # each and print "Connection refused sleeping" to stdout.
     kw["retries"] = 0
@@ -403,10 +79,16 @@ def _open(url: str) -> Any:
         if ":" not in url or url.startswith("/dev/") or url.upper().startswith("COM"):
             # Serial: DEVICE or DEVICE,BAUD (MAVProxy's spelling; a colon would read as UDP).
             dev, _, baud = url.partition(",")
-            return mavutil.mavlink_connection(dev, baud=int(baud or DEFAULT_SERIAL_BAUD), **kw)
-        return mavutil.mavlink_connection(url, **kw)
+            conn = mavutil.mavlink_connection(dev, baud=int(baud or DEFAULT_SERIAL_BAUD), **kw)
+        else:
+            conn = mavutil.mavlink_connection(url, **kw)
     except (OSError, ValueError) as e:
         raise MissionError(f"cannot open link {url!r}: {e}") from e
+    # MAVLink 2 on this connection only: mavutil would take it from the process's environment
+    # (MAVLINK20), for every connection and every other user of pymavlink in the process.
+    conn.mav = mavlink2.MAVLink(conn, srcSystem=GCS_SYSID, srcComponent=GCS_COMPID)
+    conn.mav.robust_parsing = conn.robust_parsing
+    return conn
 
 
 _STREAMS = (mavutil.mavtcp, mavutil.mavtcpin)  # TCP out and in (and mavuds, a mavtcp)
@@ -628,9 +310,6 @@ def _result_name(result: int) -> str:
     return f"{entry.name} ({entry.description.rstrip('.')})" if entry else f"result {result}"
 
 
-_KIND = {MISSION_TYPE_MISSION: "mission", MISSION_TYPE_FENCE: "fence"}
-
-
 class _Vehicle:
     """The mission protocol with one vehicle (its sysid and autopilot compid) on one link."""
 
@@ -709,7 +388,7 @@ class _Vehicle:
 
     def clear(self, mtype: int) -> None:
         """MISSION_CLEAR_ALL, confirmed by the vehicle's MISSION_ACK."""
-        what = f"to clear its {_KIND[mtype]}"
+        what = f"to clear its {KIND[mtype]}"
 
         def answer(msg: Any) -> bool | None:
             if msg.mission_type != mtype:
@@ -722,7 +401,7 @@ class _Vehicle:
             lambda: self._send(mavlink2.MAVLink_mission_clear_all_message, mtype),
             answer,
             frozenset({"MISSION_ACK"}),
-            f"MISSION_CLEAR_ALL ({_KIND[mtype]})",
+            f"MISSION_CLEAR_ALL ({KIND[mtype]})",
         )
 
     def upload(self, wire: Sequence[WireItem], report: Callable[[int], None]) -> bool:
@@ -731,7 +410,7 @@ class _Vehicle:
         t = self.timing
         n = len(wire)
         mtype = wire[0].mission_type
-        kind = _KIND[mtype]
+        kind = KIND[mtype]
         kinds = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"})
         self._drain()
 
@@ -779,7 +458,7 @@ class _Vehicle:
                         return True
                     continue  # a late ACK of an earlier exchange (a clear, a duplicate)
                 where = (
-                    f"at item {last} ({_command_name(wire[last].command)})"
+                    f"at item {last} ({command_name(wire[last].command)})"
                     if last >= 0
                     else f"at MISSION_COUNT ({n} items)"
                 )
@@ -833,7 +512,7 @@ class _Vehicle:
         (it has likely dropped the transfer, as MAVSDK's server does after 5 retries of one item:
         the caller starts a new one)."""
         t = self.timing
-        kind = _KIND[mtype]
+        kind = KIND[mtype]
         self._drain()
 
         def answer(msg: Any) -> Any | None:
@@ -943,7 +622,7 @@ def _wire_of(msg: Any, mtype: int) -> WireItem:
     x, y = msg.x, msg.y
     if msg.get_type() == "MISSION_ITEM":
         # A vehicle without MISSION_ITEM_INT: float lat/lon, scaled here to compare as degE7.
-        scale = 1e7 if msg.frame in _INT_FRAME else 1.0
+        scale = 1e7 if msg.frame in INT_FRAME else 1.0
         x, y = round(x * scale), round(y * scale)
     return WireItem(
         seq=msg.seq,
@@ -963,30 +642,6 @@ def _wire_of(msg: Any, mtype: int) -> WireItem:
 
 
 # ----------------------------------------------------------------------------- team
-
-
-class _Reporter:
-    """Throttled, serialised progress calls for one vehicle."""
-
-    _lock = threading.Lock()
-
-    def __init__(self, sysid: int, total: int, progress: Progress | None) -> None:
-        self.sysid = sysid
-        self.total = total
-        self.progress = progress
-        self.step = max(1, total // 100)
-        self._last = (None, -1)
-
-    def __call__(self, stage: str, done: int, total: int | None = None) -> None:
-        if self.progress is None:
-            return
-        total = self.total if total is None else total
-        prev_stage, prev_done = self._last
-        if stage == prev_stage and done != total and done - prev_done < self.step:
-            return
-        self._last = (stage, done)
-        with _Reporter._lock:
-            self.progress(self.sysid, stage, done, total)
 
 
 def _normalise_fences(
@@ -1040,7 +695,7 @@ def _serve(
     set_current: bool,
     deadline: float,
     timing: Timing,
-    report: _Reporter,
+    report: Reporter,
 ) -> UploadResult:
     n, nf = len(wire), len(fence_wire)
     report("connect", 0, 0)
@@ -1087,33 +742,6 @@ def _serve(
     return UploadResult(sysid, True, n, time.monotonic() - t0, None, nf, link.url)
 
 
-def per_vehicle(
-    wires: Mapping[int, Sequence[WireItem]], serve: Callable[[int], UploadResult]
-) -> list[UploadResult]:
-    """serve(sysid) for every vehicle, each in its own thread; results in sysid order.
-
-    A vehicle whose serve raises fails alone, with the error as its result: a bug must never
-    pass for a vehicle's success.
-    """
-    results: dict[int, UploadResult] = {}
-
-    def work(s: int) -> None:
-        try:
-            results[s] = serve(s)
-        except Exception as e:
-            results[s] = UploadResult(s, False, len(wires[s]), 0.0, f"internal error: {e!r}")
-
-    threads = [
-        threading.Thread(target=work, args=(s,), name=f"vehicle {s}", daemon=True)
-        for s in sorted(wires)
-    ]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join()
-    return [results[s] for s in sorted(wires)]
-
-
 def upload_team(
     plans: Mapping[int, Sequence[MissionItem]],
     urls: Sequence[str | Link],
@@ -1148,9 +776,9 @@ def upload_team(
         for s, items in _normalise_fences(plans, fence).items()
     }
     sysids = sorted(wires)
-    reporters = {s: _Reporter(s, len(wires[s]) + len(fences.get(s, [])), progress) for s in sysids}
+    reporters = {s: Reporter(s, len(wires[s]) + len(fences.get(s, [])), progress) for s in sysids}
     if via == "mavsdk":
-        from missions.upload_mavsdk import upload_team_mavsdk
+        from missions.link.mavsdk_backend import upload_team_mavsdk
 
         if any(isinstance(u, Link) for u in urls):
             raise MissionError("the MAVSDK backend takes URLs, not open links")
@@ -1207,7 +835,7 @@ def download(
 ) -> list[MissionItem]:
     """The mission (or fence) vehicle `sysid` holds, read over `conn` (a URL or an open Link)."""
     if via == "mavsdk":
-        from missions.upload_mavsdk import download_mavsdk
+        from missions.link.mavsdk_backend import download_mavsdk
 
         if isinstance(conn, Link):
             raise MissionError("the MAVSDK backend takes a URL, not an open link")
