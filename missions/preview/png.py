@@ -488,8 +488,9 @@ def _draw_figures(fig: Any, side: Any, leg: Any, scene: Scene) -> None:
     rows = scene.rows
     ids = [v.get("id") for v in info.get("vehicles", [])]
     if ids:
-        fig.canvas.draw()
-        bb = leg.get_window_extent().transformed(side.transAxes.inverted())
+        # The legend's extent needs only its text laid out, not the whole figure drawn.
+        renderer = fig.canvas.get_renderer()
+        bb = leg.get_window_extent(renderer).transformed(side.transAxes.inverted())
         top = bb.y0 - 0.04
         side.text(0.0, top, "per vehicle", fontsize=12, fontweight="bold", va="top")
         ncol = len(ids)
