@@ -1,7 +1,7 @@
 """preview.png: the scene drawn with matplotlib on an Agg canvas of its own (no pyplot).
 
-matplotlib is imported inside :func:`draw_png` alone: planning and the CLI's start never pay
-for it (about half a second), only a run that draws a PNG.
+matplotlib is imported inside :func:`draw_png` alone: planning with --no-preview, the other
+commands and the CLI's start never pay for it (about 0.2 s), only a run that draws a PNG.
 """
 
 from __future__ import annotations
