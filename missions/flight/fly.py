@@ -11,7 +11,6 @@ so the reason is read from the console output of the SITL.
 from __future__ import annotations
 
 import contextlib
-import os
 import re
 import select
 import shutil
@@ -21,14 +20,12 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mavlink2
 
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-from missions.flight.errors import FlightError  # noqa: E402
-from missions.flight.sitl import LOG_CLOSED, Instance  # noqa: E402
-from missions.item import MissionItem  # noqa: E402
-from missions.upload import upload_team  # noqa: E402
+from missions.flight.errors import FlightError
+from missions.flight.sitl import LOG_CLOSED, Instance
+from missions.item import MissionItem
+from missions.link.mavlink import upload_team
 
 RCVBUF = 32 << 20  # the kernel may cap it (net.core.rmem_max)
 GCS_SYSID, GCS_COMPID = 255, 190

@@ -50,9 +50,7 @@ def test_flown_on_the_flights_log_agrees_with_simulate(small_flight: tuple[Path,
     assert again["vehicles"][0]["flight_time_s"] == report["vehicles"][0]["flight_time_s"]
 
 
-def test_a_mission_without_landing_is_refused_with_px4s_reason(
-    px4: Path, lenient_readback: None, tmp_path: Path
-) -> None:
+def test_a_mission_without_landing_is_refused_with_px4s_reason(px4: Path, tmp_path: Path) -> None:
     out = plan_small(tmp_path / "small")
     items, doc = read_plan_items(out / "vehicle-1.plan")
     cut = next(k for k, it in enumerate(items) if it.command == DO_LAND_START)
