@@ -225,22 +225,31 @@ def fly_sortie(
     sortie: int,
     log_to: Path,
     *,
+    fence: Sequence[Sequence[tuple[float, float]]] = (),
     sim_limit_s: float,
     planned_s: float = 0.0,
     progress: Progress | None = None,
     arm_wait_s: float = 60.0,
 ) -> SortieResult:
-    """Upload `items` to instance `inst` (swathwing's own upload), fly them and copy the
-    flight's ULog to `log_to`. Gives up `sim_limit_s` simulated seconds after arming (forcing
-    a disarm, so that PX4 closes its log). Never raises for what the vehicle does: that is in
-    the result."""
+    """Upload `items` (and the no-fly `fence`, (lat, lon) rings) to instance `inst` with
+    swathwing's own upload, fly them and copy the flight's ULog to `log_to`.
+
+    Gives up `sim_limit_s` simulated seconds after arming (forcing a disarm, so that PX4
+    closes its log). Never raises for what the vehicle does: that is in the result.
+    """
     res = SortieResult(inst.sysid, sortie)
     t0 = time.monotonic()
     # PX4 checks a mission right after its upload and says why it rejects one on its console
     # only ("Mission rejected: Landing waypoint/pattern required."): read from here on
     offset = inst.console_size()
     open_link(inst).close()  # PX4 answers our port from now on: upload_team listens there
-    up = upload_team({inst.sysid: list(items)}, [inst.url], set_current=True, timeout_s=20.0)[0]
+    up = upload_team(
+        {inst.sysid: list(items)},
+        [inst.url],
+        fence=list(fence) or None,
+        set_current=True,
+        timeout_s=20.0,
+    )[0]
     if not up.ok:
         res.error = f"mission not accepted: {up.error}"
         return res

@@ -20,7 +20,7 @@ from shapely.geometry.base import BaseGeometry
 
 from geo.frame import LocalFrame
 from missions.flight.errors import FlightError
-from missions.formats import read_plan_items
+from missions.formats import fence_from_plan, read_plan_items
 from missions.geometry import mission_polyline
 from missions.item import DO_SET_CAM_TRIGG_DIST, MissionItem
 
@@ -39,6 +39,7 @@ class Sortie:
     planned_time_s: float | None
     legs: tuple[LineString, ...]  # planned imaging legs (local metres)
     trigger_m: float | None
+    fence: tuple[tuple[tuple[float, float], ...], ...] = ()  # no-fly rings (lat, lon)
 
 
 @dataclass(frozen=True)
@@ -180,6 +181,7 @@ def read_plan_dir(path: str | Path) -> PlanDir:
                     planned_time_s=times.get(p.name),
                     legs=tuple(imaging_legs(items, frame)),
                     trigger_m=_trigger(items),
+                    fence=tuple(tuple(r) for r in fence_from_plan(doc)),
                 )
             )
         v = planned.get(vid, {})

@@ -426,6 +426,7 @@ def simulate(
                             s.items,
                             s.number,
                             Path(tmp) / f"{v.id}-{s.number}.ulg",
+                            fence=s.fence,
                             sim_limit_s=limits[(v.id, s.number)],
                             planned_s=s.planned_time_s or 0.0,
                             progress=tell,
