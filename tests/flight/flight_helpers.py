@@ -20,20 +20,10 @@ def px4_build() -> Path | None:
     return root if (root / "bin" / "px4").is_file() else None
 
 
-def plan_small(out: Path) -> Path:
-    """The small test field (8.8 ha, 5 lanes) planned by swathwing's CLI into `out`."""
-    code = swathwing(
-        [
-            "plan",
-            str(DATA / "field.geojson"),
-            "-o",
-            str(out),
-            "--spacing",
-            "50",
-            "--turn-radius",
-            "45",
-            "--no-preview",
-        ]
-    )
+def plan_small(out: Path, *more: str) -> Path:
+    """The small test field (8.8 ha, 5 lanes) planned by swathwing's CLI into `out` (`more`:
+    further options)."""
+    args = ["plan", str(DATA / "field.geojson"), "-o", str(out), "--no-preview"]
+    code = swathwing([*args, "--spacing", "50", "--turn-radius", "45", *more])
     assert code == 0
     return out

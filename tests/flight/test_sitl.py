@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from flight_helpers import FIRST_INSTANCE, plan_small
 
-from missions.flight import FlightError, flown
+from missions.flight import FlightError, flown, simulate
 from missions.flight.fly import fly_sortie
 from missions.flight.sitl import Sitl, find_px4
 from missions.formats import read_plan_items
@@ -48,6 +48,27 @@ def test_flown_on_the_flights_log_agrees_with_simulate(small_flight: tuple[Path,
         assert again[key] == pytest.approx(report[key], abs=0.002)
     assert again["photos"] == report["photos"]
     assert again["vehicles"][0]["flight_time_s"] == report["vehicles"][0]["flight_time_s"]
+
+
+def test_a_team_flies_its_sorties_in_order_all_at_once(px4: Path, tmp_path: Path) -> None:
+    # two vehicles, each with two sorties (a 6 min endurance): about 65 s wall
+    out = plan_small(
+        tmp_path / "team", "--vehicles", "2", "--endurance", "6", "--altitude-step", "20"
+    )
+    report = simulate(out, px4=px4, speed_factor=12, first_instance=FIRST_INSTANCE + 3)
+    assert [v["id"] for v in report["vehicles"]] == [1, 2]
+    for v in report["vehicles"]:
+        assert v["sysid"] == FIRST_INSTANCE + 3 + v["id"]
+        assert [s["sortie"] for s in v["sorties"]] == [1, 2]
+        assert v["armed"] and v["landed"], v["error"]
+        assert all(s["mission_finished"] for s in v["sorties"])
+    assert report["imaged_fraction_tolerant"] >= 0.999
+    logs = sorted((out / "logs").glob("*.ulg"))
+    assert [p.name for p in logs] == [f"vehicle-{k}-sortie-{j}.ulg" for k in (1, 2) for j in (1, 2)]
+    # vehicle 2's logs first: matched by their sysids, each vehicle's in the order given
+    again = flown([logs[2], logs[0], logs[3], logs[1]], out, write=False)
+    assert again["imaged_fraction"] == pytest.approx(report["imaged_fraction"], abs=0.002)
+    assert [v["photos"] for v in again["vehicles"]] == [v["photos"] for v in report["vehicles"]]
 
 
 def test_a_mission_without_landing_is_refused_with_px4s_reason(px4: Path, tmp_path: Path) -> None:
