@@ -156,7 +156,7 @@ def test_export_errors(tmp_path):
 
 
 def _plan_in_process(args, capsys, monkeypatch, tty):
-    from missions.cli import main
+    from missions.cli.main import main
 
     capsys.readouterr()
     monkeypatch.setattr(sys.stderr, "isatty", lambda: tty)
@@ -167,7 +167,7 @@ def _plan_in_process(args, capsys, monkeypatch, tty):
 def test_missions_that_break_the_checks_are_not_written(tmp_path, capsys, monkeypatch):
     # a planner fault (as the GEOS union that lost a team cell: 54 % coverage) is refused on
     # one line, exit 1, nothing written, rather than flown
-    import missions.run as run_module
+    import missions.job as run_module
 
     real = run_module.check_missions
 
@@ -235,7 +235,7 @@ def test_plan_progress_line_only_on_a_terminal_and_not_with_quiet(tmp_path, caps
 
 
 def test_progress_shows_every_step_however_quick(capsys):
-    from missions.cli import _Bars
+    from missions.cli.main import _Bars
 
     bars = _Bars(["planning"], True)
     bars("planning", "decomposition", 0, 6)
@@ -303,7 +303,7 @@ def test_every_subcommand_help_has_examples_that_parse():
     import argparse
     import shlex
 
-    from missions.cli import build_parser
+    from missions.cli.main import build_parser
 
     ap = build_parser()
     (subs,) = [a for a in ap._actions if isinstance(a, argparse._SubParsersAction)]

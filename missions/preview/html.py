@@ -15,7 +15,7 @@ from typing import Any
 
 from shapely.geometry import LineString, Polygon
 
-from missions.atomic import write_text_atomic
+from missions.files.atomic import write_text_atomic
 from missions.preview.scene import (
     FIELD_EDGE,
     FIELD_FILL,

@@ -17,7 +17,7 @@ import shapely
 from shapely.geometry import Polygon, box
 from shapely.geometry.base import BaseGeometry
 
-from missions.atomic import write_bytes_atomic
+from missions.files.atomic import write_bytes_atomic
 from missions.preview.scene import (
     FIELD_EDGE,
     FIELD_FILL,

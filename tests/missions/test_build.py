@@ -7,9 +7,8 @@ import pytest
 from shapely.geometry import LineString, box
 
 from geo.frame import LocalFrame
-from missions.build import build_mission, build_sorties, landing_pattern, takeoff_pose
-from missions.errors import MissionError
-from missions.geometry import (
+from missions.aircraft.vehicle import MissionSettings
+from missions.build.geometry import (
     circumscribed_vertices,
     fillet_tangents,
     fillet_violations,
@@ -20,6 +19,8 @@ from missions.geometry import (
     path_vertices,
     point_at,
 )
+from missions.build.mission import build_mission, build_sorties, landing_pattern, takeoff_pose
+from missions.errors import MissionError
 from missions.item import (
     DO_CHANGE_SPEED,
     DO_LAND_START,
@@ -32,7 +33,6 @@ from missions.item import (
     NAV_TAKEOFF,
     NAV_WAYPOINT,
 )
-from missions.vehicle import MissionSettings
 from planner.path import Arc, Straight
 from planner.route import Route, Transect
 

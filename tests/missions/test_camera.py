@@ -4,9 +4,9 @@ import math
 
 import pytest
 
-from missions.camera import PRESETS, Camera, preset
+from missions.aircraft.camera import PRESETS, Camera, preset
+from missions.aircraft.vehicle import G, MissionSettings, turn_radius
 from missions.errors import MissionError
-from missions.vehicle import G, MissionSettings, turn_radius
 
 ONE_INCH = Camera("one-inch", 13.2, 8.8, 5472, 3648, 8.8)
 

@@ -17,13 +17,11 @@ from pymavlink import mavwp
 from shapely.geometry import Polygon, box, shape
 
 from geo.frame import LocalFrame
-from missions.atomic import OutputDir, write_text_atomic
 from missions.errors import MissionError
-from missions.formats import (
-    KML_NS,
-    plan_geojson,
+from missions.files.atomic import OutputDir, write_text_atomic
+from missions.files.drawing import KML_NS, plan_geojson, plan_kml
+from missions.files.mission import (
     plan_json,
-    plan_kml,
     plan_text,
     read_plan_items,
     read_waypoints,

@@ -16,8 +16,10 @@ from shapely.geometry import Polygon, box
 
 from geo.frame import LocalFrame
 from geo.read import load
+from missions.aircraft.vehicle import MissionSettings
 from missions.errors import MissionError
-from missions.formats import KML_NS, plan_geojson, plan_kml
+from missions.files.drawing import KML_NS, plan_geojson, plan_kml
+from missions.job import plan_job, write_outputs
 from missions.preview import (
     FIELD_FILL,
     PNG_SIZE_PX,
@@ -26,8 +28,6 @@ from missions.preview import (
     render_html,
     render_png,
 )
-from missions.run import plan_job, write_outputs
-from missions.vehicle import MissionSettings
 from planner.plan import PlanOptions
 
 DATA = Path(__file__).resolve().parents[1] / "data"

@@ -16,9 +16,9 @@ from pathlib import Path
 import pytest
 
 from geo.read import load
+from missions.aircraft.vehicle import MissionSettings
+from missions.job import plan_job, write_outputs
 from missions.preview import render_html
-from missions.run import plan_job, write_outputs
-from missions.vehicle import MissionSettings
 from planner.plan import PlanOptions
 
 webdriver = pytest.importorskip(

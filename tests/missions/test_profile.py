@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
+from missions.aircraft.profile import load_profile
 from missions.errors import MissionError
-from missions.profile import load_profile
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 EXE = Path(sys.executable).with_name("swathwing")

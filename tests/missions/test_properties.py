@@ -15,9 +15,9 @@ from shapely.geometry import Polygon, box
 
 from geo.frame import LocalFrame
 from geo.job import LocalJob
-from missions.check import violations
-from missions.run import JobPlan, plan_job, summary
-from missions.vehicle import MissionSettings
+from missions.aircraft.vehicle import MissionSettings
+from missions.build.check import violations
+from missions.job import JobPlan, plan_job, summary
 from planner.coverage import union_cells
 from planner.plan import PlanOptions
 from tests.planner.test_decompose import orthogonal_polygon, star_polygon

@@ -10,12 +10,12 @@ from pymavlink import mavwp
 from shapely.geometry import Point
 
 from geo.read import load
-from missions.check import check_missions, violations
+from missions.aircraft.vehicle import MissionSettings
+from missions.build.check import check_missions, violations
 from missions.errors import MissionError
-from missions.formats import read_plan_items
+from missions.files.mission import read_plan_items
 from missions.item import DO_LAND_START, NAV_LAND, NAV_TAKEOFF, NAV_WAYPOINT
-from missions.run import plan_job, write_outputs
-from missions.vehicle import MissionSettings
+from missions.job import plan_job, write_outputs
 from planner.coverage import union_cells
 from planner.plan import PlanOptions
 

@@ -24,7 +24,7 @@ from peer import MAVSDK_LOG, FakeVehicle, TcpHangUp, UdpProxy, received
 from pymavlink.dialects.v20 import common as mavlink2
 
 from missions.errors import MissionError
-from missions.formats import fence_from_plan, load_plans
+from missions.files.mission import fence_from_plan, load_plans
 from missions.item import (
     DO_LAND_START,
     DO_SET_CAM_TRIGG_DIST,
@@ -276,7 +276,7 @@ def test_fence_items_and_plan_fences() -> None:
 
 
 def test_load_plans_reads_vehicle_files(tmp_path: Path) -> None:
-    from missions.formats import write_plan
+    from missions.files.mission import write_plan
 
     write_plan(tmp_path / "vehicle-1.plan", survey(10), home=HOME, cruise_speed=15.0)
     write_plan(
@@ -333,7 +333,7 @@ def test_bad_input_fails_before_any_link() -> None:
 def test_upload_plan_to_peer_and_verify(
     closing: Callable[[Any], Any], tmp_path: Path, via: str, mode: str
 ) -> None:
-    from missions.formats import read_plan_items, write_plan
+    from missions.files.mission import read_plan_items, write_plan
 
     path = tmp_path / "vehicle-1.plan"
     write_plan(path, survey(60), home=HOME, cruise_speed=15.0)

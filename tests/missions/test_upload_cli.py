@@ -10,7 +10,7 @@ from pathlib import Path
 # peer quiets MAVSDK in this process (the stand-in's log is kept in MAVSDK_LOG, not printed).
 from peer import MAVSDK_LOG, TcpHangUp
 
-from missions.formats import read_plan_items, write_plan
+from missions.files.mission import read_plan_items, write_plan
 from missions.item import NAV_LAND, NAV_TAKEOFF, NAV_WAYPOINT, MissionItem
 from missions.link.contract import to_wire
 from missions.link.standin import StandInVehicle

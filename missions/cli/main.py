@@ -18,23 +18,17 @@ from geo.frame import LocalFrame
 from geo.job import LocalJob
 from geo.read import load
 from geo.validate import check_coordinate
-from missions.atomic import write_text_atomic
-from missions.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP, PRESETS
-from missions.check import CheckFailed, violations
+from missions.aircraft.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP, PRESETS
+from missions.aircraft.profile import load_profile
+from missions.aircraft.vehicle import MissionSettings, turn_radius
+from missions.build.check import CheckFailed, violations
+from missions.build.geometry import imaging_spans, mission_polyline, span_polyline
 from missions.errors import MissionError
-from missions.formats import (
-    plan_geojson,
-    plan_kml,
-    read_plan_items,
-    read_waypoints,
-    write_plan,
-    write_waypoints,
-)
-from missions.geometry import imaging_spans, mission_polyline, span_polyline
+from missions.files.atomic import write_text_atomic
+from missions.files.drawing import plan_geojson, plan_kml
+from missions.files.mission import read_plan_items, read_waypoints, write_plan, write_waypoints
+from missions.job import plan_job, write_outputs
 from missions.preview import render_html, render_png
-from missions.profile import load_profile
-from missions.run import plan_job, write_outputs
-from missions.vehicle import MissionSettings, turn_radius
 from planner.altitude import min_altitude
 from planner.decompose import decompose
 from planner.errors import PlanningError
@@ -382,7 +376,7 @@ def _vehicle_row(sysid: int) -> str:
 
 def cmd_upload(args: argparse.Namespace) -> int:
     """Upload vehicle-<k>.plan to each vehicle, read it back and compare."""
-    from missions.formats import load_plans
+    from missions.files.mission import load_plans
     from missions.link.mavlink import upload_team
 
     sysids = {}

@@ -10,7 +10,7 @@ from shapely import LineString, Polygon
 from shapely.ops import unary_union
 
 from geo.frame import LocalFrame
-from missions.geometry import (
+from missions.build.geometry import (
     fillet_violations,
     imaging_in_fillets,
     imaging_spans,

@@ -8,7 +8,7 @@ from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
 
-from missions.camera import PRESETS, Camera
+from missions.aircraft.camera import PRESETS, Camera
 from missions.errors import MissionError
 
 
@@ -106,7 +106,7 @@ def _parse(doc: dict, source: str) -> tuple[dict[str, Vehicle], dict[str, Camera
 
 def load_profile(path: str | Path | None = None) -> Profile:
     """The bundled presets, overlaid with the profile file at `path` if given."""
-    bundled = resources.files("missions").joinpath("data/profiles.toml").read_text()
+    bundled = resources.files("missions.aircraft").joinpath("data/profiles.toml").read_text()
     vehicles, cameras = _parse(tomllib.loads(bundled), "bundled profiles")
     cameras = {**PRESETS, **cameras}
     source = "bundled profiles"

@@ -13,15 +13,16 @@ import numpy as np
 from shapely.ops import unary_union
 
 from geo.job import LocalJob
-from missions.atomic import OutputDir
-from missions.build import build_sorties, landing_pattern, takeoff_pose
-from missions.check import check_missions, photo_count
+from missions.aircraft.vehicle import MissionSettings
+from missions.build.check import check_missions, photo_count
+from missions.build.geometry import flown_length, imaging_spans, mission_polyline, span_polyline
+from missions.build.mission import build_sorties, landing_pattern, takeoff_pose
 from missions.errors import MissionError
-from missions.formats import plan_geojson, plan_kml, write_plan, write_waypoints
-from missions.geometry import flown_length, imaging_spans, mission_polyline, span_polyline
+from missions.files.atomic import OutputDir
+from missions.files.drawing import plan_geojson, plan_kml
+from missions.files.mission import write_plan, write_waypoints
 from missions.item import NAV_LAND, MissionItem
 from missions.preview import render_png
-from missions.vehicle import MissionSettings
 from planner.coverage import union_cells
 from planner.path import Pose
 from planner.plan import Coverage, PlanOptions, plan_coverage

@@ -21,7 +21,7 @@ What the items look like and why (measured PX4 behaviour in ../shared/px4-facts.
   B before B is its target, which it becomes at E, so it switches at max(X, E) = X. (The simpler
   model of ../shared/tools/verify_plan.py clips the shift to the start of the leg into B and so
   sees such a transect imaged over [E, E + S]; the two models agree on legs longer than S.)
-- Turns: each arc becomes the polygon circumscribed about it (missions.geometry.path_vertices);
+- Turns: each arc becomes the polygon circumscribed about it (`geometry.path_vertices`);
   a radius-R fillet at every vertex is exactly the planned arc, so the polyline is flyable with
   radius R by construction and no fillet reaches into an imaging leg (the fillets of a turn end
   where its arcs end: at the run-out and lead-in points, outside [E, X]).
@@ -48,8 +48,8 @@ from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
 
 from geo.frame import LocalFrame
-from missions.errors import MissionError
-from missions.geometry import (
+from missions.aircraft.vehicle import MissionSettings
+from missions.build.geometry import (
     POSE_TOL_M,
     POSE_TOL_RAD,
     landing_orbits,
@@ -60,6 +60,7 @@ from missions.geometry import (
     same_pose,
     wrap_angle,
 )
+from missions.errors import MissionError
 from missions.item import (
     DO_CHANGE_SPEED,
     DO_LAND_START,
@@ -73,7 +74,6 @@ from missions.item import (
     NAV_WAYPOINT,
     MissionItem,
 )
-from missions.vehicle import MissionSettings
 from planner.detour import NoFlyMap, safe_transition
 from planner.dubins import dubins_path
 from planner.path import Point, Pose, Segment, sample_path

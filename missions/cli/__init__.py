@@ -1,0 +1,1 @@
+"""The command line: `swathwing inspect | plan | preview | export | upload | standin` (`main`)."""
