@@ -36,6 +36,10 @@ _PATCH_MIN_AREA = 0.01
 _TRIM_SLIVER = 0.5
 _TRIM_MIN = 1.0
 
+LEAD_IN_M = 30.0
+"""Straight flight before and after every transect: PX4 is on the line within 2 m by then with
+the circumscribed turn polygons (../shared/px4-facts.md)."""
+
 
 @dataclass(frozen=True)
 class PlanOptions:
@@ -43,8 +47,8 @@ class PlanOptions:
 
     spacing: float  # lane spacing d (m): each lane images d/2 either side
     turn_radius: float  # minimum turn radius R (m)
-    lead_in: float = 30.0  # straight flight before imaging starts (m)
-    run_out: float = 30.0  # straight flight after imaging stops (m)
+    lead_in: float = LEAD_IN_M  # straight flight before imaging starts (m)
+    run_out: float = LEAD_IN_M  # straight flight after imaging stops (m)
     c2: float = 0.0  # weight of the heading change (m per radian) in the transition cost
     strategy: str = "min-turn"
     # Lanes shorter than this are lengthened past the field edge (or dropped where a hole or a

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, replace
 from numbers import Real
 
+from missions import rules
 from missions.errors import MissionError
 from planner.path import Pose
 
@@ -49,24 +50,24 @@ class MissionSettings:
     lands at the launch point into the launch heading (a launch into the wind lands into it).
     """
 
-    altitude_m: float = 120.0  # survey altitude: transects, lead-ins, run-outs and turns
+    altitude_m: float = rules.ALTITUDE_M  # survey altitude: transects, lead-ins, run-outs and turns
     transit_altitude_m: float | None = None  # launch transit and landing transit; None: survey
     takeoff_altitude_m: float | None = None  # takeoff clearance altitude; None: survey altitude
-    takeoff_pitch_deg: float = 15.0  # NAV_TAKEOFF param1 (QGC's fixed-wing default)
+    takeoff_pitch_deg: float = rules.TAKEOFF_PITCH_DEG
     # The takeoff waypoint lies ahead on the launch heading where a climb at this angle reaches
     # the clearance altitude: PX4 climbs along the line from the launch point to it.
-    takeoff_climb_deg: float = 10.0
-    airspeed_ms: float = 15.0  # DO_CHANGE_SPEED after takeoff
+    takeoff_climb_deg: float = rules.TAKEOFF_CLIMB_DEG
+    airspeed_ms: float = rules.AIRSPEED_MS  # DO_CHANGE_SPEED after takeoff
     trigger_distance_m: float | None = None  # camera trigger distance; required to build
-    switch_distance_m: float = 25.0  # PX4 runs a waypoint's items this far before it
-    turn_step_deg: float = 60.0  # delta: arcs become circumscribed polygons of this step
+    switch_distance_m: float = rules.SWITCH_DISTANCE_M
+    turn_step_deg: float = rules.TURN_STEP_DEG
     end: str = "land"  # 'land' (DO_LAND_START, loiter, land) or 'rtl' (MIS_TKO_LAND_REQ = 0)
-    loiter_radius_m: float = 80.0  # NAV_LOITER_TO_ALT orbit of the landing pattern
-    approach_altitude_m: float = 30.0  # altitude of that orbit, where the final glide starts
-    glide_slope_deg: float = 5.0  # final approach; at most FW_LND_ANG (+0.1) or PX4 refuses
+    loiter_radius_m: float = rules.LOITER_RADIUS_M  # NAV_LOITER_TO_ALT orbit of the landing pattern
+    approach_altitude_m: float = rules.APPROACH_ALTITUDE_M
+    glide_slope_deg: float = rules.GLIDE_SLOPE_DEG
     landing: Pose | None = None
     photos_in_turns: bool = False  # keep the camera on from the first transect to the last
-    max_items: int = 500  # mission size PX4 boards are built with (1000 on some, SITL 10000)
+    max_items: int = rules.MAX_ITEMS
     # flight time of one sortie at airspeed_ms (the endurance less the operator's reserve);
     # a longer mission is split into sorties. None: no limit
     endurance_s: float | None = None

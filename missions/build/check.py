@@ -10,6 +10,7 @@ from shapely import LineString, Polygon
 from shapely.ops import unary_union
 
 from geo.frame import LocalFrame
+from missions import rules
 from missions.build.geometry import (
     fillet_violations,
     imaging_in_fillets,
@@ -29,7 +30,7 @@ def check_missions(
     radius: float,
     *,
     nofly: Sequence[Polygon] = (),
-    switch: float = 25.0,
+    switch: float = rules.SWITCH_DISTANCE_M,
 ) -> dict:
     """Coverage, imaging over holes, no-fly intrusion, fillets and landing of every mission.
 
@@ -93,7 +94,9 @@ class CheckFailed(RuntimeError):
     written out."""
 
 
-def violations(report: dict, min_coverage: float = 0.995, landing: bool = True) -> list[str]:
+def violations(
+    report: dict, min_coverage: float = rules.COVERAGE_MIN, landing: bool = True
+) -> list[str]:
     """The rules a checked set of missions breaks, as short sentences (empty: all pass)."""
     out = []
     # of the field outside the no-fly zones, where those cover part of it

@@ -18,6 +18,7 @@ from geo.frame import LocalFrame
 from geo.job import LocalJob
 from geo.read import load
 from geo.validate import check_coordinate
+from missions import rules
 from missions.aircraft.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP, PRESETS
 from missions.aircraft.profile import load_profile
 from missions.aircraft.vehicle import MissionSettings, turn_radius
@@ -172,10 +173,13 @@ def _settings_from(
         "airspeed_ms",
         (args.airspeed, "--airspeed"),
         (veh and veh.airspeed_ms, vsrc),
-        (15.0, "default"),
+        (rules.AIRSPEED_MS, "default"),
     )
     bank = pick(
-        "bank_deg", (args.bank, "--bank"), (veh and veh.max_bank_deg, vsrc), (30.0, "default")
+        "bank_deg",
+        (args.bank, "--bank"),
+        (veh and veh.max_bank_deg, vsrc),
+        (rules.BANK_DEG, "default"),
     )
     wind = pick("wind_ms", (args.wind, "--wind"), (veh and veh.wind_ms, vsrc), (0.0, "default"))
     if args.turn_radius is not None or (veh and veh.turn_radius_m):
@@ -197,7 +201,7 @@ def _settings_from(
         front = DEFAULT_FRONT_OVERLAP if args.front_overlap is None else args.front_overlap
         side = DEFAULT_SIDE_OVERLAP if args.side_overlap is None else args.side_overlap
         cam = camera.plan(
-            altitude_m=None if args.gsd else (args.altitude or 120.0),
+            altitude_m=None if args.gsd else (args.altitude or rules.ALTITUDE_M),
             gsd_cm=args.gsd,
             front_overlap=front,
             side_overlap=side,
@@ -209,7 +213,7 @@ def _settings_from(
         "altitude_m",
         (args.altitude, "--altitude"),
         (cam and cam.altitude_m, cam and csrc),
-        (120.0, "default"),
+        (rules.ALTITUDE_M, "default"),
     )
     spacing = pick(
         "lane_spacing_m",
@@ -298,7 +302,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
             # rule
             partial = "nofly_field_fraction" in plan.check
             broken = violations(
-                plan.check, min_coverage=0.0 if partial else 0.995, landing=settings.end == "land"
+                plan.check,
+                min_coverage=0.0 if partial else rules.COVERAGE_MIN,
+                landing=settings.end == "land",
             )
             if broken:
                 raise CheckFailed(
@@ -430,10 +436,10 @@ def cmd_export(args: argparse.Namespace) -> int:
     if suffix == ".plan":
         items, doc = read_plan_items(src)
         home = tuple(doc["mission"].get("plannedHomePosition") or (0.0, 0.0, 0.0))
-        cruise = float(doc["mission"].get("cruiseSpeed") or 15.0)
+        cruise = float(doc["mission"].get("cruiseSpeed") or rules.AIRSPEED_MS)
     elif suffix == ".waypoints":
         items, home = read_waypoints(src)
-        cruise = 15.0
+        cruise = rules.AIRSPEED_MS
     else:
         raise InputError(
             f"{src}: unknown mission file type '{suffix}' (expected .plan, .waypoints)"
@@ -713,7 +719,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--altitude",
         type=_positive,
         metavar="M",
-        help="survey altitude above home (120, or from --camera and --gsd)",
+        help=f"survey altitude above home ({rules.ALTITUDE_M:g}, or from --camera and --gsd)",
     )
     g.add_argument(
         "--transit-altitude",
@@ -808,21 +814,21 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument(
         "--lead-in",
         type=_non_negative,
-        default=30.0,
+        default=rules.LEAD_IN_M,
         metavar="M",
         help="straight before and after every transect",
     )
     g.add_argument(
         "--switch-distance",
         type=_non_negative,
-        default=25.0,
+        default=rules.SWITCH_DISTANCE_M,
         metavar="M",
         help="how far before a waypoint PX4 runs the items after it (camera on/off placement)",
     )
     g.add_argument(
         "--turn-step",
         type=_positive,
-        default=60.0,
+        default=rules.TURN_STEP_DEG,
         metavar="DEG",
         help="turns are flown as waypoints on the circumscribed polygon of their arcs, one "
         "vertex per DEG of turn",
@@ -844,14 +850,18 @@ def build_parser() -> argparse.ArgumentParser:
         "heading); once for every vehicle, or repeat once per vehicle",
     )
     g.add_argument(
-        "--glide-slope", type=_positive, default=5.0, metavar="DEG", help="final approach"
+        "--glide-slope",
+        type=_positive,
+        default=rules.GLIDE_SLOPE_DEG,
+        metavar="DEG",
+        help="final approach",
     )
     g.add_argument(
         "--max-items",
         type=_count,
-        default=500,
+        default=rules.MAX_ITEMS,
         metavar="N",
-        help="mission size of the autopilot (500 on most PX4 boards, 1000 on some)",
+        help=f"mission size of the autopilot ({rules.MAX_ITEMS} on most PX4 boards, 1000 on some)",
     )
     g.add_argument("--photos-in-turns", action="store_true", help="keep the camera on in turns")
     p.add_argument("--json", action="store_true", help="also print summary.json on stdout")
@@ -955,7 +965,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--switch-distance",
         type=_non_negative,
-        default=25.0,
+        default=rules.SWITCH_DISTANCE_M,
         metavar="M",
         help="camera switch model for the imaging legs drawn (PX4 runs items this far early)",
     )

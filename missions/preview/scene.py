@@ -24,6 +24,7 @@ from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
 
 from geo.frame import LocalFrame
+from missions import rules
 from missions.errors import MissionError
 
 # ----------------------------------------------------------------------------- styles
@@ -46,7 +47,7 @@ NOFLY_COLOUR = "#d62728"
 LANE_COLOUR = "#333333"
 GAP_COLOUR = "#ff00cc"
 NO_VEHICLE_COLOUR = "#888888"  # a cell no vehicle flies
-COVERAGE_TARGET = 0.995  # DESIGN.md: imaging legs cover >= 99.5 % of the field
+COVERAGE_TARGET = rules.COVERAGE_MIN  # DESIGN.md: imaging legs cover >= 99.5 % of the field
 
 
 def shade(colour: str, sortie: int) -> str:

@@ -1,0 +1,50 @@
+"""One home for the rules every mission is held to and the defaults quoted everywhere.
+
+The builder (`missions.aircraft.vehicle.MissionSettings`), the checker (`missions.build.check`),
+the CLI's options and help, the preview and the README quote these names; a rule changed here
+changes everywhere. The planner keeps its own geometric defaults (`planner.plan`): the lead-in
+and run-out are re-exported from there, not written twice.
+"""
+
+from __future__ import annotations
+
+from planner.plan import LEAD_IN_M
+
+# ----------------------------------------------------------------------------- rules (DESIGN.md)
+
+COVERAGE_MIN = 0.995
+"""Imaging legs widened by half the lane spacing cover at least this fraction of the field
+(outside the no-fly zones over it, where there are some)."""
+
+MAX_ITEMS = 500
+"""Mission size most PX4 boards are built with (1000 on CubeOrange / Pixhawk 6X/6C, 10000 in
+SITL): a mission of more items is flown in sorties."""
+
+# ----------------------------------------------------------------------------- defaults
+
+ALTITUDE_M = 120.0  # survey altitude above home
+AIRSPEED_MS = 15.0  # survey airspeed (PX4's FW_AIRSPD_TRIM)
+BANK_DEG = 30.0  # bank limit of the turns the planner plans
+SWITCH_DISTANCE_M = 25.0  # PX4 runs a waypoint's items this far before it (px4-facts.md)
+TURN_STEP_DEG = 60.0  # arcs become circumscribed polygons, one vertex per this much turn
+TAKEOFF_PITCH_DEG = 15.0  # NAV_TAKEOFF param1 (QGC's fixed-wing default; PX4 keeps none)
+TAKEOFF_CLIMB_DEG = 10.0  # the climb angle that places the takeoff waypoint
+LOITER_RADIUS_M = 80.0  # the landing pattern's NAV_LOITER_TO_ALT orbit
+APPROACH_ALTITUDE_M = 30.0  # altitude of that orbit, where the final glide starts
+GLIDE_SLOPE_DEG = 5.0  # final approach; at most PX4's FW_LND_ANG (+0.1) or PX4 refuses
+
+__all__ = [
+    "ALTITUDE_M",
+    "AIRSPEED_MS",
+    "APPROACH_ALTITUDE_M",
+    "BANK_DEG",
+    "COVERAGE_MIN",
+    "GLIDE_SLOPE_DEG",
+    "LEAD_IN_M",
+    "LOITER_RADIUS_M",
+    "MAX_ITEMS",
+    "SWITCH_DISTANCE_M",
+    "TAKEOFF_CLIMB_DEG",
+    "TAKEOFF_PITCH_DEG",
+    "TURN_STEP_DEG",
+]
