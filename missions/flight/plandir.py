@@ -19,9 +19,9 @@ from shapely.geometry import LineString, MultiPolygon, Polygon, shape
 from shapely.geometry.base import BaseGeometry
 
 from geo.frame import LocalFrame
+from missions.build.geometry import mission_polyline
+from missions.files.mission import read_plan_items
 from missions.flight.errors import FlightError
-from missions.formats import read_plan_items
-from missions.geometry import mission_polyline
 from missions.item import DO_SET_CAM_TRIGG_DIST, MissionItem
 
 _PLAN_FILE = re.compile(r"vehicle-(\d+)(?:-sortie-(\d+))?\.plan")

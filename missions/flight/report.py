@@ -25,7 +25,7 @@ import shapely
 from shapely.geometry import LineString, MultiLineString, MultiPoint, mapping
 from shapely.geometry.base import BaseGeometry
 
-from missions.atomic import OutputDir
+from missions.files.atomic import OutputDir
 from missions.flight import measure
 from missions.flight.errors import FlightError
 from missions.flight.plandir import PlanDir, Sortie, Vehicle, read_plan_dir

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from missions.cli import main as swathwing
+from missions.cli.main import main as swathwing
 
 REPO = Path(__file__).resolve().parents[2]
 DATA = REPO / "tests" / "data" / "flight-small"

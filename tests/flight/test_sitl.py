@@ -13,10 +13,10 @@ from pathlib import Path
 import pytest
 from flight_helpers import FIRST_INSTANCE, plan_small
 
+from missions.files.mission import read_plan_items
 from missions.flight import FlightError, flown
 from missions.flight.fly import fly_sortie
 from missions.flight.sitl import Sitl, find_px4
-from missions.formats import read_plan_items
 from missions.item import DO_LAND_START, NAV_RETURN_TO_LAUNCH, MissionItem
 
 
