@@ -19,7 +19,8 @@ from shapely.geometry import LineString, MultiPolygon, Polygon, shape
 from shapely.geometry.base import BaseGeometry
 
 from geo.frame import LocalFrame
-from missions.build.geometry import mission_polyline
+from missions import rules
+from missions.build.geometry import imaging_spans, mission_polyline, span_polyline
 from missions.files.mission import fence_from_plan, read_plan_items
 from missions.flight.errors import FlightError
 from missions.item import DO_SET_CAM_TRIGG_DIST, MissionItem
@@ -113,15 +114,15 @@ def _local(frame: LocalFrame, poly: Polygon) -> Polygon:
 
 
 def imaging_legs(items: list[MissionItem], frame: LocalFrame) -> list[LineString]:
-    """The legs of a mission flown with the camera on, as the file's geometry has them (the
-    camera state set after vertex k holds on the leg from k to k + 1)."""
+    """The legs of a mission imaged as PX4 flies it (`imaging_spans`: a camera item after
+    waypoint k takes effect SWITCH_DISTANCE_M before k), one straight piece per leg."""
     pts, camera = mission_polyline(items, frame)
-    legs, on = [], False
-    for k in range(len(pts) - 1):
-        if camera[k] is not None:
-            on = bool(camera[k])
-        if on and np.hypot(*(pts[k + 1] - pts[k])) > 0:
-            legs.append(LineString(pts[k : k + 2]))
+    legs = []
+    for s0, s1 in imaging_spans(pts, camera, rules.SWITCH_DISTANCE_M, cascade=False):
+        line = span_polyline(pts, s0, s1)
+        for a, b in zip(line[:-1], line[1:], strict=True):
+            if np.hypot(*(b - a)) > 0:
+                legs.append(LineString([a, b]))
     return legs
 
 

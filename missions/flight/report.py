@@ -5,6 +5,22 @@ at once, each vehicle's sorties in order) and measures the logs; `flown` measure
 exist (from SITL or real aircraft). Both return the same report and write it into the
 directory as flown.json (figures) and flown.geojson (tracks, camera-on legs, photos, gaps, in
 lon/lat), atomically.
+
+The report (flown.json), for the team and per vehicle (`vehicles`, each with its `sorties`):
+
+- `imaged_fraction`, `imaged_fraction_tolerant`: photos, strips 1.0 and 1.1 lane spacings wide;
+  `imaged_fraction_track`, `imaged_fraction_track_tolerant`: the track while a camera-on item
+  was in force. The team's over the field (holes and no-fly zones excluded), a vehicle's over
+  its cells (plan.geojson) when it is one of a team;
+- `xte_max_m`, `xte_rms_m`: distance of the track flown while imaging to the nearest planned
+  imaging leg (each leg's line extended 50 m both ways, so that a camera switched a little
+  early or late is measured across the leg);
+- `flight_time_s` (takeoff to touchdown, summed over a vehicle's sorties; the team's: its
+  longest vehicle) and `planned_flight_time_s` (summary.json); `distance_m` (track length,
+  takeoff to touchdown); `photos` and `planned_photos`;
+- `armed`, `landed` (every sortie), `error` (what went wrong, with PX4's reason);
+- the team's `gaps` and `gaps_tolerant`: the field left unimaged (count, area, largest), drawn
+  in flown.geojson with role "gap".
 """
 
 from __future__ import annotations
@@ -126,10 +142,10 @@ def _round(x: float | None, nd: int = 1) -> float | None:
 
 def _vehicle_report(plan: PlanDir, v: Vehicle, flights: list[_Flight], sysid: int | None) -> dict:
     logs = [f.log for f in flights if f.log is not None]
-    flown = [f for f in flights if f.log is not None and f.error is None]
+    good = [f for f in flights if f.log is not None and f.error is None]
     area = plan.cells.get(v.id, plan.area) if len(plan.vehicles) > 1 else plan.area
-    photo_lines = [ln for f in flown for ln in f.photo_lines or []]
-    track_lines = [ln for f in flown for ln in f.camera_lines or []]
+    photo_lines = [ln for f in good for ln in f.photo_lines or []]
+    track_lines = [ln for f in good for ln in f.camera_lines or []]
     times = [f.log.flight_time_s for f in flights if f.log is not None]
     sorties = []
     for f in flights:
@@ -158,7 +174,7 @@ def _vehicle_report(plan: PlanDir, v: Vehicle, flights: list[_Flight], sysid: in
         "armed": bool(sorties) and all(s["armed"] for s in sorties),
         "landed": bool(sorties) and all(s["landed"] for s in sorties),
         **_fractions(photo_lines, track_lines, area, plan.spacing_m),
-        **_xte([f.xte for f in flown if f.xte is not None]),
+        **_xte([f.xte for f in good if f.xte is not None]),
         "flight_time_s": _round(sum(t for t in times if t is not None)) if times else None,
         "planned_flight_time_s": _round(v.planned_time_s),
         "distance_m": round(sum(f.distance_m for f in flights), 1),
@@ -172,7 +188,7 @@ def _vehicle_report(plan: PlanDir, v: Vehicle, flights: list[_Flight], sysid: in
 def _report(
     plan: PlanDir, flights: Mapping[int, list[_Flight]], sysids: Mapping[int, int]
 ) -> tuple[dict, list]:
-    """The report (flown.json) and the features of flown.geojson."""
+    """The report (flown.json), the features of flown.geojson and the tolerant gaps."""
     vehicles = [_vehicle_report(plan, v, flights[v.id], sysids.get(v.id)) for v in plan.vehicles]
     every = [
         f for v in plan.vehicles for f in flights[v.id] if f.log is not None and f.error is None
@@ -234,7 +250,7 @@ def _report(
         for k, p in enumerate(polys):
             props = {"role": "gap", "strip_factor": strip, "index": k, "area_m2": round(p.area, 2)}
             feats.append((props, p))
-    return report, feats
+    return report, feats, gaps_tol
 
 
 def _geojson(plan: PlanDir, feats: list[tuple[dict, BaseGeometry]]) -> dict:
@@ -322,11 +338,10 @@ def flown(
     A log goes to the vehicle whose id is its MAV_SYS_ID; logs whose sysids are not vehicle
     ids but one per vehicle go by ascending sysid (PX4 SITL instance i flies as i + 1); logs
     without sysids go by order, vehicle 1's sorties first. `sysids` (vehicle -> sysid)
-    overrides. A vehicle's logs are its sorties, in the order given. `refly_dir` (a mission
-    imaging only the gaps) is not available yet.
+    overrides. A vehicle's logs are its sorties, in the order given. `refly_dir`: also plan
+    a mission that images only the gaps (`refly.write_refly`) into it; the report's `refly`
+    says what was written (or why nothing was).
     """
-    if refly_dir is not None:
-        raise FlightError("--refly is not available yet")
     if not logs:
         raise FlightError("no flight log given")
     plan = read_plan_dir(plan_dir)
@@ -346,8 +361,12 @@ def flown(
         ]
     flights = _measure_logs(plan, assigned)
     sysid_of = {v: logs_[0].sysid for v, logs_ in matched.items() if logs_}
-    report, feats = _report(plan, flights, sysid_of)
+    report, feats, gaps = _report(plan, flights, sysid_of)
     report = {"source": "flown", "matched": how, **report}
+    if refly_dir is not None:
+        from missions.flight.refly import write_refly
+
+        report["refly"] = write_refly(plan, gaps, refly_dir)
     if write:
         _write(Path(out_dir) if out_dir is not None else plan.path, report, _geojson(plan, feats))
     return report
@@ -465,7 +484,7 @@ def simulate(
             assigned[v.id] = rows
         flights = _measure_logs(plan, assigned)
         sysids = {v.id: first_instance + k + 1 for k, v in enumerate(plan.vehicles)}
-        report, feats = _report(plan, flights, sysids)
+        report, feats, _ = _report(plan, flights, sysids)
         report = {
             "source": "simulate",
             **report,

@@ -6,11 +6,14 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from pyulog import ULog
+from shapely.geometry import shape
 
 from missions.errors import MissionError
-from missions.flight import FlightError, flown
+from missions.flight import FlightError, flown, measure
+from missions.flight.plandir import read_plan_dir
 from missions.flight.ulog import TOPICS, read_flight
 
 DATA = Path(__file__).resolve().parents[2] / "tests" / "data" / "flight-small"
@@ -125,3 +128,44 @@ def test_a_log_without_camera_events(tmp_path: Path) -> None:
 def test_missing_plan_files(tmp_path: Path) -> None:
     with pytest.raises(FlightError, match="summary.json"):
         flown([LOG], tmp_path)
+
+
+def _without_photos(tmp_path: Path, drop: slice) -> Path:
+    """The committed log with some photos taken out (a camera that failed for a while)."""
+    log = ULog(str(LOG), message_name_filter_list=list(TOPICS))
+    for d in log.data_list:
+        if d.name in ("camera_capture", "camera_trigger"):
+            keep = np.ones(len(d.data["timestamp"]), dtype=bool)
+            keep[drop] = False
+            d.data = {k: v[keep] for k, v in d.data.items()}
+    out = tmp_path / "fewer-photos.ulg"
+    log.write_ulog(str(out))
+    return out
+
+
+def test_refly_images_the_gaps(tmp_path: Path, plan_dir: Path) -> None:
+    fewer = _without_photos(tmp_path, slice(20, 27))
+    report = flown([fewer], plan_dir, refly_dir=tmp_path / "refly")
+    assert report["gaps_tolerant"]["count"] >= 1
+    assert report["imaged_fraction_tolerant"] < 0.97
+    refly = report["refly"]
+    assert refly["written"] and refly["coverage_fraction"] >= 0.995
+    # the refly mission's imaging legs (as PX4 flies them) cover what the flight left
+    again = read_plan_dir(tmp_path / "refly")
+    (sortie,) = again.vehicles[0].sorties
+    doc = json.loads((plan_dir / "flown.geojson").read_text())
+    gaps = [
+        shape(f["geometry"])
+        for f in doc["features"]
+        if f["properties"]["role"] == "gap" and f["properties"]["strip_factor"] > 1
+    ]
+    imaged = measure.footprint(list(sortie.legs), again.spacing_m)
+    for g in gaps:
+        local = again.frame.geometry_to_local(g)
+        assert imaged.intersection(local).area >= 0.99 * local.area
+
+
+def test_no_refly_without_gaps(tmp_path: Path, plan_dir: Path) -> None:
+    report = flown([LOG], plan_dir, refly_dir=tmp_path / "refly", write=False)
+    assert report["refly"] == {"written": False, "reason": "no gaps to image"}
+    assert not (tmp_path / "refly").exists()
