@@ -103,9 +103,10 @@ def _local_flight(plan: PlanDir, sortie: Sortie, log: FlightLog) -> _Flight:
     f.camera_lines = measure.split_by_time(f.t, f.xy, on)
     imaging = measure.points_in(f.t, on)
     f.xte = measure.cross_track(f.xy[imaging], list(sortie.legs))
-    t0 = log.takeoff_s if log.takeoff_s is not None else -math.inf
-    t1 = log.landing_s if log.landing_s is not None else math.inf
-    f.distance_m = measure.path_length(f.xy[(f.t >= t0) & (f.t <= t1)])
+    f.distance_m = sum(
+        measure.path_length(f.xy[(f.t >= t0) & (f.t <= (math.inf if t1 is None else t1))])
+        for t0, t1 in log.airborne
+    )
     return f
 
 

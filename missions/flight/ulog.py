@@ -17,6 +17,7 @@ Times are seconds since the autopilot booted (the log's own microsecond timestam
 from __future__ import annotations
 
 import math
+import mmap
 import os
 import struct
 from dataclasses import dataclass, field
@@ -60,22 +61,32 @@ class FlightLog:
     photo_source: str  # "camera_capture" or "camera_trigger" (positions from the track)
     camera: tuple[tuple[float, float], ...]  # (time, trigger distance): 0 = camera off
     armed: bool
-    takeoff_s: float | None
-    landing_s: float | None  # the touchdown after the takeoff (None: never landed)
+    airborne: tuple[tuple[float, float | None], ...]  # (takeoff, touchdown or None) per flight
     mission_finished: bool
     messages: tuple[str, ...] = field(default=(), repr=False)
 
     @property
+    def takeoff_s(self) -> float | None:
+        """The first takeoff (None: it never flew)."""
+        return self.airborne[0][0] if self.airborne else None
+
+    @property
+    def landing_s(self) -> float | None:
+        """The last touchdown (None: it never flew, or the log ends in the air)."""
+        return self.airborne[-1][1] if self.airborne else None
+
+    @property
     def landed(self) -> bool:
-        """It took off and came down again."""
-        return self.takeoff_s is not None and self.landing_s is not None
+        """It took off and came down again (after its last flight, if the log holds several)."""
+        return self.landing_s is not None
 
     @property
     def flight_time_s(self) -> float | None:
-        """Takeoff to touchdown (None if it did not fly and land)."""
-        if self.takeoff_s is None or self.landing_s is None:
+        """Time in the air, takeoff to touchdown, summed over the log's flights (None if it
+        did not fly and land)."""
+        if not self.landed:
             return None
-        return self.landing_s - self.takeoff_s
+        return sum(t1 - t0 for t0, t1 in self.airborne if t1 is not None)
 
     def camera_on(self) -> list[tuple[float, float]]:
         """Intervals (t0, t1) while a camera-on item was in force (until the log's end)."""
@@ -99,15 +110,18 @@ def check_complete(path: Path) -> None:
     would read as a short flight: walking the message headers finds it.
     """
     try:
-        data = path.read_bytes()
+        with open(path, "rb") as f:
+            head = f.read(_HEADER_BYTES)
+            if len(head) < _HEADER_BYTES or not head.startswith(ULOG_MAGIC):
+                raise FlightError(f"{path}: not a ULog (PX4 flight log): no ULog header")
+            # mapped, not read: a real aircraft's log can be gigabytes
+            with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as data:
+                n, off = len(data), _HEADER_BYTES
+                unpack = struct.Struct("<H").unpack_from
+                while off + 3 <= n:
+                    off += 3 + unpack(data, off)[0]
     except OSError as e:
         raise FlightError(f"{path}: cannot read: {e.strerror or e}") from None
-    if len(data) < _HEADER_BYTES or not data.startswith(ULOG_MAGIC):
-        raise FlightError(f"{path}: not a ULog (PX4 flight log): no ULog header")
-    n, off = len(data), _HEADER_BYTES
-    unpack = struct.Struct("<H").unpack_from
-    while off + 3 <= n:
-        off += 3 + unpack(data, off)[0]
     if off != n:
         raise FlightError(
             f"{path}: truncated ULog: its last message ends {off - n} bytes past the end of the "
@@ -139,19 +153,20 @@ def _finite_fix(lat: np.ndarray, lon: np.ndarray) -> np.ndarray:
     return np.isfinite(lat) & np.isfinite(lon) & ~((lat == 0) & (lon == 0))
 
 
-def _landings(ld: dict[str, np.ndarray] | None) -> tuple[float | None, float | None]:
-    """First takeoff and the first touchdown after it, from vehicle_land_detected.landed."""
+def _airborne(ld: dict[str, np.ndarray] | None) -> tuple[tuple[float, float | None], ...]:
+    """(takeoff, touchdown) of every flight in the log, from vehicle_land_detected.landed (a
+    touchdown of None: still in the air when the log ends)."""
     if ld is None or not len(ld["timestamp"]):
-        return None, None
+        return ()
     t = ld["timestamp"] / 1e6
     landed = ld["landed"].astype(bool)
-    up = np.flatnonzero(landed[:-1] & ~landed[1:])
-    if not len(up):
-        return None, None
-    k = int(up[0]) + 1
-    down = np.flatnonzero(~landed[k:-1] & landed[k + 1 :])
-    takeoff = float(t[k])
-    return takeoff, (float(t[k + int(down[0]) + 1]) if len(down) else None)
+    up = np.flatnonzero(landed[:-1] & ~landed[1:]) + 1
+    down = np.flatnonzero(~landed[:-1] & landed[1:]) + 1
+    out = []
+    for k in up:
+        later = down[down > k]
+        out.append((float(t[k]), float(t[later[0]]) if len(later) else None))
+    return tuple(out)
 
 
 def read_flight(path: str | os.PathLike[str], *, need_photos: bool = True) -> FlightLog:
@@ -201,7 +216,6 @@ def read_flight(path: str | os.PathLike[str], *, need_photos: bool = True) -> Fl
 
     vs = topics.get("vehicle_status")
     armed = bool(vs is not None and np.any(vs["arming_state"] == ARMING_STATE_ARMED))
-    takeoff, landing = _landings(topics.get("vehicle_land_detected"))
     mr = topics.get("mission_result")
     finished = bool(mr is not None and len(mr["timestamp"]) and mr["finished"][-1])
     messages = tuple(m.message for m in getattr(log, "logged_messages", ()))
@@ -219,8 +233,7 @@ def read_flight(path: str | os.PathLike[str], *, need_photos: bool = True) -> Fl
         photo_source=source,
         camera=tuple(camera),
         armed=armed,
-        takeoff_s=takeoff,
-        landing_s=landing,
+        airborne=_airborne(topics.get("vehicle_land_detected")),
         mission_finished=finished,
         messages=messages,
     )

@@ -103,3 +103,15 @@ def test_busy_ports_are_refused(px4: Path) -> None:
 def test_a_missing_px4_build(tmp_path: Path) -> None:
     with pytest.raises(FlightError, match="not a PX4 SITL build"):
         find_px4(tmp_path)
+
+
+def test_every_px4_is_bounded_and_leaves_nothing_behind(px4: Path) -> None:
+    sitl = Sitl([(52.0, 5.0, 0.0)], px4=px4, first=FIRST_INSTANCE + 4, timeout_s=8)
+    with sitl:
+        (inst,) = sitl.instances
+        assert inst.alive() and (inst.workdir / "px4.out").is_file()
+        # loopback only: every port PX4 opened is on 127.0.0.1
+        assert "MAVLink only on localhost" in inst.console()
+        inst.process.wait(30)  # `timeout` ends it (SIGINT, then SIGKILL 10 s later)
+        assert inst.process.returncode == 124
+    assert not inst.workdir.exists()
