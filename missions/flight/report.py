@@ -143,7 +143,8 @@ def _round(x: float | None, nd: int = 1) -> float | None:
 
 def _vehicle_report(plan: PlanDir, v: Vehicle, flights: list[_Flight], sysid: int | None) -> dict:
     logs = [f.log for f in flights if f.log is not None]
-    good = [f for f in flights if f.log is not None and f.error is None]
+    # a flight stopped in the air (a time limit) still imaged what it flew
+    good = [f for f in flights if f.log is not None]
     area = plan.cells.get(v.id, plan.area) if len(plan.vehicles) > 1 else plan.area
     photo_lines = [ln for f in good for ln in f.photo_lines or []]
     track_lines = [ln for f in good for ln in f.camera_lines or []]
@@ -191,9 +192,7 @@ def _report(
 ) -> tuple[dict, list]:
     """The report (flown.json), the features of flown.geojson and the tolerant gaps."""
     vehicles = [_vehicle_report(plan, v, flights[v.id], sysids.get(v.id)) for v in plan.vehicles]
-    every = [
-        f for v in plan.vehicles for f in flights[v.id] if f.log is not None and f.error is None
-    ]
+    every = [f for v in plan.vehicles for f in flights[v.id] if f.log is not None]
     photo_lines = [ln for f in every for ln in f.photo_lines or []]
     track_lines = [ln for f in every for ln in f.camera_lines or []]
     sp = plan.spacing_m
@@ -479,9 +478,13 @@ def simulate(
                 elif r.log is None:
                     rows.append((s, None, r.error or "no flight log"))
                 else:
-                    rows.append((s, read_flight(r.log, need_photos=False), r.error))
-                    name = s.path.name.removesuffix(".plan") + ".ulg"
-                    copies[name] = r.log
+                    try:
+                        log = read_flight(r.log, need_photos=False)
+                    except FlightError as exc:  # PX4 cut short: that vehicle's result
+                        rows.append((s, None, f"{r.error + '; ' if r.error else ''}{exc}"))
+                        continue
+                    rows.append((s, log, r.error))
+                    copies[s.path.name.removesuffix(".plan") + ".ulg"] = r.log
             assigned[v.id] = rows
         flights = _measure_logs(plan, assigned)
         sysids = {v.id: first_instance + k + 1 for k, v in enumerate(plan.vehicles)}

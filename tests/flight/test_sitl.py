@@ -84,9 +84,9 @@ def test_a_mission_without_landing_is_refused_with_px4s_reason(px4: Path, tmp_pa
             1,
             tmp_path / "x.ulg",
             sim_limit_s=60,
-            arm_wait_s=5,
+            arm_wait_s=10,
         )
-    assert r.uploaded and not r.armed and r.log is None
+    assert r.uploaded and not r.armed and r.log is None, r.error
     # PX4 accepts the upload; its feasibility check says why on its console only
     assert "PX4 refused to arm" in r.error
     assert "Landing waypoint/pattern required" in r.error
