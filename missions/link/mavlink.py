@@ -120,6 +120,7 @@ class Link:
         self._io_lock = threading.Lock()
         self._state = threading.Condition()
         self._vehicles: dict[int, int] = {}  # sysid -> compid of its autopilot
+        self._autopilots: dict[int, int] = {}  # sysid -> MAV_AUTOPILOT of its heartbeat
         self._inboxes: dict[int, queue.SimpleQueue[Any]] = {}
         self._failure: str | None = None
         self._stream = isinstance(self._conn, _STREAMS)
@@ -158,6 +159,11 @@ class Link:
     def failure(self) -> str | None:
         """Why the link is gone ("link tcp:HOST:PORT closed by the vehicle"); None while up."""
         return self._failure
+
+    def autopilot(self, sysid: int) -> int | None:
+        """The MAV_AUTOPILOT the heartbeat of `sysid` names (None: not heard)."""
+        with self._state:
+            return self._autopilots.get(sysid)
 
     @property
     def vehicles(self) -> dict[int, int]:
@@ -286,6 +292,7 @@ class Link:
                     new = src not in self._vehicles
                     if new:
                         self._vehicles[src] = msg.get_srcComponent()
+                        self._autopilots[src] = msg.autopilot
                         self._state.notify_all()
                 if new:
                     with Link.heard:
@@ -320,6 +327,7 @@ class _Vehicle:
         self.timing = timing
         self._inbox = link.inbox(sysid)
         self.status: str | None = None  # the vehicle's last STATUSTEXT, for error messages
+        self.px4 = link.autopilot(sysid) == mavlink2.MAV_AUTOPILOT_PX4
 
     def _send(self, factory: type, *args: Any) -> None:
         self.link.send(factory(self.sysid, self.compid, *args))
@@ -509,8 +517,9 @@ class _Vehicle:
         self, mtype: int, report: Callable[[int], None], last: bool = False
     ) -> list[WireItem] | None:
         """One readback transfer; None if the vehicle fell silent for 2 * first_s mid-transfer
-        (it has likely dropped the transfer, as MAVSDK's server does after 5 retries of one item:
-        the caller starts a new one)."""
+        (it has likely dropped the transfer, as MAVSDK's server does after 5 retries of one item)
+        or ended it with a NACK (as PX4 does on a request out of order): the caller starts a new
+        one."""
         t = self.timing
         kind = KIND[mtype]
         self._drain()
@@ -524,12 +533,18 @@ class _Vehicle:
                 raise UploadError(f"vehicle refused the {kind} readback: {_result_name(msg.type)}")
             return msg
 
-        count = self._ask(
-            lambda: self._send(mavlink2.MAVLink_mission_request_list_message, mtype),
-            answer,
-            frozenset({"MISSION_COUNT", "MISSION_ACK"}),
-            f"MISSION_REQUEST_LIST ({kind})",
-        ).count
+        try:
+            count = self._ask(
+                lambda: self._send(mavlink2.MAVLink_mission_request_list_message, mtype),
+                answer,
+                frozenset({"MISSION_COUNT", "MISSION_ACK"}),
+                f"MISSION_REQUEST_LIST ({kind})",
+            ).count
+        except UploadError:
+            # a NACK may be a late answer to a request of an aborted transfer: try again
+            if last or self.link.failure is not None:
+                raise
+            return None
         item_kinds = frozenset({"MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"})
         out: list[WireItem] = []
 
@@ -551,8 +566,10 @@ class _Vehicle:
                     return None
                 # A late duplicate of an old request moves MAVSDK's server back to that item,
                 # and it then serves only the one after it: an old item that came in late says
-                # so, and the vehicle is walked forward again from there.
-                start = rewind if rewind is not None and rewind < seq else seq
+                # so, and the vehicle is walked forward again from there. PX4 takes only the
+                # item it expects or the one before, and aborts on any other.
+                walk = rewind is not None and rewind < seq and not self.px4
+                start = rewind if walk and rewind is not None else seq
                 for j in range(start, seq + 1):
                     request(j)
                 rewind = None
@@ -561,6 +578,10 @@ class _Vehicle:
                 continue
             if msg.get_type() == "MISSION_ACK":
                 if msg.type != mavlink2.MAV_MISSION_ACCEPTED:
+                    # PX4 ends a readback with a NACK when a request comes out of order (a
+                    # duplicated or reordered datagram): the transfer is over, start another
+                    if not last:
+                        return None
                     raise UploadError(
                         f"vehicle refused the {kind} readback: {_result_name(msg.type)} "
                         f"at item {seq}"

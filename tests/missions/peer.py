@@ -345,7 +345,8 @@ class UdpProxy:
     vehicle to `vehicle_port` (MAVSDK udpout://127.0.0.1:vehicle_port). Each datagram is lost
     with probability `loss`, sent twice with `dup`, held back behind later ones with `reorder`,
     and delivered `delay_s` late (a link's latency); `cut()` stops all forwarding. The random
-    choices come from `seed`."""
+    choices come from `seed`. `vehicle`: the address of a vehicle that listens (PX4 SITL: 14580 +
+    instance), for a relay that speaks first."""
 
     def __init__(
         self,
@@ -356,6 +357,7 @@ class UdpProxy:
         reorder: float = 0.0,
         hold_s: float = 0.02,
         delay_s: float = 0.0,
+        vehicle: tuple[str, int] | None = None,
     ) -> None:
         self.loss, self.dup, self.reorder, self.hold_s = loss, dup, reorder, hold_s
         self.delay_s = delay_s
@@ -370,7 +372,7 @@ class UdpProxy:
         self.vehicle_port = self._veh.getsockname()[1]
         self.gcs_url = f"udpout:{HOST}:{self.gcs_port}"
         self._gcs_addr: tuple[str, int] | None = None
-        self._veh_addr: tuple[str, int] | None = None
+        self._veh_addr: tuple[str, int] | None = vehicle
         self._held: list[tuple[float, socket.socket, tuple[str, int], bytes]] = []
         self._cut = threading.Event()
         self._stop = threading.Event()
