@@ -622,6 +622,104 @@ def _number(text: str, *, strict: bool) -> float:
     return v
 
 
+def _wind(text: str) -> tuple[float, float]:
+    """--wind SPEED/FROM_DEG of simulate: (m/s, degrees true it blows from)."""
+    speed, sep, frm = text.partition("/")
+    try:
+        w = (float(speed), float(frm) if sep else 0.0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}': expected SPEED/FROM_DEG, e.g. 5/270") from None
+    if not (math.isfinite(w[0]) and 0.0 <= w[0] < 30.0 and math.isfinite(w[1])):
+        raise argparse.ArgumentTypeError(f"'{text}': wind speed must be 0 to 30 m/s")
+    if w[0] > 0.0 and not sep:
+        raise argparse.ArgumentTypeError(f"'{text}': give the direction it blows from: SPEED/DEG")
+    return w
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100.0 * x:.2f} %"
+
+
+def _num(x: float | None, fmt: str = ".0f") -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def _print_flown(report: dict, where: str) -> None:
+    """The per-vehicle table of a simulate / flown report, then the team's line."""
+    print(
+        f"{'vehicle':>7} {'armed':>5} {'landed':>6} {'flown s':>8} {'planned s':>9} "
+        f"{'km':>6} {'photos':>7} {'imaged':>8} {'xte max':>7}"
+    )
+    for v in report["vehicles"]:
+        print(
+            f"{v['id']:7d} {'yes' if v['armed'] else 'no':>5} {'yes' if v['landed'] else 'no':>6} "
+            f"{_num(v['flight_time_s']):>8} {_num(v['planned_flight_time_s']):>9} "
+            f"{v['distance_m'] / 1000.0:6.2f} {v['photos']:7d} {_pct(v.get('imaged_fraction')):>8} "
+            f"{_num(v.get('xte_max_m'), '.2f'):>7}" + (f"  {v['error']}" if v.get("error") else "")
+        )
+    gaps = report.get("gaps") or {}
+    print(
+        f"imaged {_pct(report['imaged_fraction'])} of the field by the photos "
+        f"({_pct(report['imaged_fraction_tolerant'])} with strips 1.1 x the spacing), "
+        f"plan's own figure {_pct(report.get('planned_coverage_fraction'))}; "
+        f"{gaps.get('count', 0)} gaps, {gaps.get('area_m2', 0.0):.0f} m2"
+    )
+    print(f"written to {where}: flown.json, flown.geojson")
+
+
+def _flown_status(report: dict) -> int:
+    bad = [v["id"] for v in report["vehicles"] if not (v["armed"] and v["landed"])]
+    if bad:
+        print(
+            f"swathwing: error: vehicle {', '.join(map(str, bad))} did not fly and land "
+            "(see the table)",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Fly the plan in PX4 SITL (one instance per vehicle) and measure what was imaged."""
+    from missions.flight import simulate
+
+    bars = _Bars([], sys.stderr.isatty() and not args.quiet and not args.json)
+
+    def progress(vehicle: int, sortie: int, t: float, planned: float) -> None:
+        # simulated seconds since arming, of the sortie's planned flight time
+        row = f"vehicle {vehicle:3d} sortie {sortie}"
+        bars(row, "flying, simulated s", int(t), int(max(planned, t, 1.0)))
+
+    try:
+        report = simulate(
+            args.dir,
+            px4=args.px4,
+            wind=args.wind,
+            speed_factor=args.speed_factor,
+            first_instance=args.instance,
+            progress=progress,
+        )
+    finally:
+        bars.clear()
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        _print_flown(report, args.dir)
+    return _flown_status(report)
+
+
+def cmd_flown(args: argparse.Namespace) -> int:
+    """Measure flight logs against the plan: the field imaged, cross-track error, gaps."""
+    from missions.flight import flown
+
+    report = flown(args.logs, args.plan, refly_dir=args.refly)
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        _print_flown(report, args.plan)
+    return 0
+
+
 def _positive(text: str) -> float:
     """A number > 0 (argparse type)."""
     return _number(text, strict=True)
@@ -999,6 +1097,63 @@ def build_parser() -> argparse.ArgumentParser:
         help="stop after this many seconds (default: run until Ctrl-C)",
     )
     p.set_defaults(func=cmd_standin)
+
+    p = sub.add_parser(
+        "simulate",
+        help="rehearse the missions in PX4 SITL: fly, land, and measure what was imaged",
+        description="Upload every vehicle's missions (all sorties, in order) to a PX4 SITL "
+        "autopilot of its own with swathwing's upload, arm, fly and land them (all vehicles at "
+        "once), then measure from PX4's flight logs what the photos imaged (strips one lane "
+        "spacing wide, and 1.1 spacings), the cross-track error on imaging legs, flight time "
+        "flown against planned and the gaps. Writes DIR/flown.json, DIR/flown.geojson and the "
+        "trimmed logs in DIR/logs/. PX4 SITL build: --px4, $SWATHWING_PX4 or ../shared/px4-sitl "
+        "(upstream PX4 v1.16: make px4_sitl_default). Exit status 1 if a vehicle does not fly "
+        "and land.",
+        epilog=_examples("simulate out", "simulate out-team --wind 5/270 --speed-factor 12 --json"),
+        formatter_class=_Help,
+    )
+    p.add_argument("dir", metavar="DIR", help="output directory of swathwing plan")
+    p.add_argument(
+        "--wind",
+        type=_wind,
+        metavar="SPEED/FROM_DEG",
+        help="steady wind, m/s and the direction it blows from (degrees true)",
+    )
+    p.add_argument(
+        "--speed-factor",
+        type=_positive,
+        default=12.0,
+        metavar="K",
+        help="simulated seconds per wall second (PX4_SIM_SPEED_FACTOR)",
+    )
+    p.add_argument("--px4", metavar="DIR", help="PX4 SITL build (bin/px4 and etc/)")
+    p.add_argument(
+        "--instance",
+        type=int,
+        default=0,
+        metavar="N",
+        help="first PX4 instance number (vehicle k flies as instance N+k-1, sysid N+k)",
+    )
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser(
+        "flown",
+        help="measure flight logs (PX4 ULog) against the plan: imaged fraction, gaps",
+        description="Read PX4 flight logs (ULog, from SITL or a real aircraft) with their camera "
+        "trigger events and track, and report what the photos imaged of the field planned in "
+        "PLAN_DIR (the same figures and --json keys as simulate), writing flown.json and "
+        "flown.geojson (tracks, camera-on legs, photos, gaps) to PLAN_DIR. A log goes to the "
+        "vehicle whose id is its MAV_SYS_ID, else by order.",
+        epilog=_examples("flown log/12_31_07.ulg --plan out --json"),
+        formatter_class=_Help,
+    )
+    p.add_argument("logs", nargs="+", metavar="LOG.ulg", help="PX4 flight logs")
+    p.add_argument("--plan", required=True, metavar="DIR", help="output directory of the plan")
+    p.add_argument("--refly", metavar="DIR", help=argparse.SUPPRESS)
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    p.set_defaults(func=cmd_flown)
     return ap
 
 
