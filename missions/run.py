@@ -28,7 +28,7 @@ from planner.plan import Coverage, PlanOptions, plan_coverage
 from planner.progress import report
 from planner.route import Route
 from planner.team import cell_options, plan_team
-from planner.team_fields import plan_team_fields
+from planner.team.fields import plan_team_fields
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,7 @@ sys.path.insert(0, str(ROOT))
 from geo.read import load  # noqa: E402
 from planner.plan import PlanOptions  # noqa: E402
 from planner.team import initial_split, plan_team  # noqa: E402
-from planner.team_fields import plan_team_fields  # noqa: E402
+from planner.team.fields import plan_team_fields  # noqa: E402
 
 DEFAULT_FIELDS = ROOT.parent / "shared" / "bench" / "fields"
 OFFSET = 100.0

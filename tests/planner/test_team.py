@@ -17,7 +17,6 @@ from test_decompose import orthogonal_polygon, star_polygon
 
 from geo.errors import InputError
 from geo.validate import team_cells
-from planner import team
 from planner.coverage import coverage_fraction, union_cells
 from planner.errors import PlanningError
 from planner.plan import PlanOptions
@@ -26,14 +25,6 @@ from planner.team import (
     ChiTerms,
     TeamPlan,
     TeamSplit,
-    _lane_pieces,
-    _model,
-    _Objective,
-    _pair_routes,
-    _promise,
-    _Routes,
-    _settle,
-    _Team,
     anchors,
     assign,
     assign_matrix,
@@ -45,6 +36,11 @@ from planner.team import (
     refine_by_routes,
     team_split,
 )
+from planner.team import routes as team_routes
+from planner.team.pairwise import _Objective, _Team
+from planner.team.refine import _pair_routes, _promise, _settle
+from planner.team.route_model import _lane_pieces, _model
+from planner.team.routes import _Routes
 
 # Cells partition the field: gaps and overlaps below 0.01 % of its area (the rule).
 PARTITION_TOL = 1e-4
@@ -415,10 +411,10 @@ def test_team_plan_in_worker_processes_is_the_plan_in_turn(small_team, monkeypat
     # Cell routes planned side by side in forked workers are taken in the order asked for,
     # exactly as if planned then: the same cells, routes and number of routes planned.
     field, starts, opts, tp = small_team
-    with team._workers() as pool:
+    with team_routes._workers() as pool:
         assert (pool is not None) == (len(os.sched_getaffinity(0)) > 1)
-    monkeypatch.setattr(team, "_WORKERS", 0)
-    with team._workers() as pool:
+    monkeypatch.setattr(team_routes, "_WORKERS", 0)
+    with team_routes._workers() as pool:
         assert pool is None
     alone = plan_team(field, starts, opts, k_samples=K_PLAN)
     assert all(a.equals_exact(b, 0.0) for a, b in zip(tp.cells, alone.cells, strict=True))

@@ -11,10 +11,10 @@ from shapely.geometry import MultiPolygon, Point, box
 from shapely.geometry.polygon import orient
 from test_decompose import star_polygon
 
-from planner import team_fields
 from planner.coverage import union_cells
 from planner.plan import PlanOptions
-from planner.team_fields import plan_team_fields
+from planner.team import fields as team_fields
+from planner.team import plan_team_fields
 
 OPTS = PlanOptions(40.0, 30.0)
 

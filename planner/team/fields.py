@@ -1,19 +1,18 @@
 """A team over several fields: pieces of the fields allotted to the vehicles.
 
-`planner.team` splits one field. A job of several fields (paddocks apart from each other) is
-shared out in pieces instead: each field whole, or, where a field alone is more than its share
-of the work, cut into area-balanced cells (`initial_split`). Piece counts are tried step by
-step (the field with the most work per piece cut once more); for each, the pieces go to the
-vehicles greedily, largest first, each to the vehicle it leaves least loaded (its estimated
-work plus the transit to the piece; pieces of one field to different vehicles while there are
-vehicles without one), and every vehicle flies its pieces as one single-vehicle route
+`plan_team` (planner.team.plan) splits one field. A job of several fields (paddocks apart from
+each other) is shared out in pieces instead: each field whole, or, where a field alone is more
+than its share of the work, cut into area-balanced cells (`initial_split`). Piece counts are
+tried step by step (the field with the most work per piece cut once more); for each, the pieces
+go to the vehicles greedily, largest first, each to the vehicle it leaves least loaded (its
+estimated work plus the transit to the piece; pieces of one field to different vehicles while
+there are vehicles without one), and every vehicle flies its pieces as one single-vehicle route
 (`plan_coverage` over its pieces). The counts least loaded by estimate are planned, each field
 shared by several vehicles is re-cut in pieces sized to even their routes out (`initial_split`
 with shares, kept if the longest route gets shorter), and the counts with the shortest longest
-route are kept. Then moves of single pieces from the longest route's vehicle to another,
-planned for real, are kept while they shorten the longest route, at most _MOVE_PLANS routes
-planned. A step whose route cannot be planned is not taken. Deterministic: ties go to the lower
-index.
+route are kept. Then moves of single pieces from the longest route's vehicle to another, planned
+for real, are kept while they shorten the longest route, at most _MOVE_PLANS routes planned. A
+step whose route cannot be planned is not taken. Deterministic: ties go to the lower index.
 
 A piece's work is estimated from the field's own route, planned alone from its nearest launch
 point: the route's length without its first transit, shared by area among the field's pieces.
@@ -33,7 +32,10 @@ from planner.errors import PlanningError
 from planner.path import Pose, path_length
 from planner.plan import PlanOptions
 from planner.route import Route
-from planner.team import assign_matrix, cell_options, chi, initial_split, plan_cells, strands
+from planner.team.assign import assign_matrix
+from planner.team.chi import chi
+from planner.team.initial import initial_split
+from planner.team.routes import cell_options, plan_cells, strands
 from planner.workers import result, submit, workers
 
 # piece counts planned for real and re-cut (the best by estimate)
