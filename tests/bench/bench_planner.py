@@ -76,7 +76,9 @@ from planner.dubins import dubins_pair_lengths  # noqa: E402
 from planner.path import path_length  # noqa: E402
 from planner.plan import PlanOptions, plan_coverage  # noqa: E402
 from planner.route import Route  # noqa: E402
-from planner.sweep import PLAIN_RULES, _Holes, _main_cost  # noqa: E402
+from planner.sweep import PLAIN_RULES  # noqa: E402
+from planner.sweep.baseline import _main_cost  # noqa: E402
+from planner.sweep.holes import _Holes  # noqa: E402
 
 DEFAULT_FIELDS = ROOT.parent / "shared" / "bench" / "fields"
 EXAMPLE_CONVEX = ROOT / "examples" / "farm-convex.geojson"

@@ -22,12 +22,12 @@ from planner.layout import Layout, baseline_layout, flown, main_directions, min_
 from planner.plan import PlanOptions, plan_coverage
 from planner.sweep import (
     LaneCounter,
-    _Holes,
-    _main_cost,
     baseline_directions,
     best_direction,
     single_direction_sweep,
 )
+from planner.sweep.baseline import _main_cost
+from planner.sweep.holes import _Holes
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 RULE = 0.995  # DESIGN.md: imaged legs widened by d/2 cover >= 99.5 % of the field

@@ -338,23 +338,24 @@ def test_baseline_covers_bench_fields_and_avoids_their_holes(name):
 def test_patching_stops_early_only_where_measuring_again_would_stop(monkeypatch, name):
     """A patch round whose lanes clear the target by _SURE_SURPLUS skips the next footprint:
     the lanes are those of measuring every round."""
-    import planner.sweep as sweep_module
+    import planner.sweep.patch as patch_module
 
     field, d = load_field(name)
     theta = single_direction_sweep(field, d)[0]
     rounds = []
-    real = sweep_module.lane_footprint
-    monkeypatch.setattr(sweep_module, "lane_footprint", lambda *a: rounds.append(1) or real(*a))
+    real = patch_module.lane_footprint
+    monkeypatch.setattr(patch_module, "lane_footprint", lambda *a: rounds.append(1) or real(*a))
     early = sweep(field, [field], [theta], d)
     assert len(rounds) == 1  # one round of patches cleared the target for sure
-    monkeypatch.setattr(sweep_module, "_SURE_SURPLUS", math.inf)  # never sure: measure again
+    monkeypatch.setattr(patch_module, "_SURE_SURPLUS", math.inf)  # never sure: measure again
     measured = sweep(field, [field], [theta], d)
     assert [(ln.a, ln.b) for ln in measured] == [(ln.a, ln.b) for ln in early]
     assert len(rounds) == 3  # it took a second footprint to see what the first round knew
 
 
 def test_shared_holes_are_one_plan_long_and_change_no_lane():
-    from planner.sweep import _holes_of, shared_holes
+    from planner.sweep import shared_holes
+    from planner.sweep.holes import _holes_of
 
     field, d = load_field("farm-150ha-u-two-holes")
     assert _holes_of(field) is not _holes_of(field)  # outside a block: made afresh
