@@ -276,7 +276,7 @@ def test_random_orthogonal_polygons_partition(
 
 
 def test_a_ring_visilibity_rejects_is_none_and_prints_nothing(capfd) -> None:
-    from planner.decompose import _environment
+    from planner.decompose.cut_space import _environment
 
     bow_tie = np.array([[0.0, 0.0], [10.0, 10.0], [10.0, 0.0], [0.0, 10.0]])
     assert _environment(bow_tie) is None
