@@ -123,6 +123,7 @@ def _geojson_geometry(geom: dict, props: dict, name: str, where: str, raw: _Raw)
             _launch(coords[0], coords[1], props.get("heading_deg"), props.get("id"), where)
         )
         return
+    polys: object  # the file's coordinates, checked below
     if kind == "Polygon":
         polys = [coords]
     elif kind == "MultiPolygon":
@@ -246,8 +247,8 @@ def _plan(path: Path, raw: _Raw) -> None:
         if fc.get("inclusion", True) is False:
             where = f"{path}: geofence circle {i}"
             c = fc.get("circle") or {}
-            center, radius = c.get("center"), c.get("radius")
-            if not (isinstance(center, list) and len(center) >= 2 and (radius or 0) > 0):
+            center, radius = c.get("center"), c.get("radius") or 0
+            if not (isinstance(center, list) and len(center) >= 2 and radius > 0):
                 raise InputError(f"{where}: needs a center [lat, lon] and a positive radius")
             ring = _circle_ring(float(center[0]), float(center[1]), float(radius))
             raw.areas.append(_RawArea(f"no-fly circle {i}", "nofly", where, [ring], {}))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import shapely
@@ -41,14 +42,14 @@ def check_coordinate(lon: float, lat: float, where: str) -> None:
         )
 
 
-def clean_ring(coords: object, where: str) -> tuple[np.ndarray, np.ndarray]:
+def clean_ring(coords: Any, where: str) -> tuple[np.ndarray, np.ndarray]:
     """(lon, lat) vertices without the closing or repeated points, and their original indices.
 
     Raises InputError for non-numeric, out-of-range or swapped coordinates and for rings with
     fewer than 3 distinct vertices.
     """
     try:
-        pts = [(float(c[0]), float(c[1])) for c in coords]  # type: ignore[union-attr]
+        pts = [(float(c[0]), float(c[1])) for c in coords]
     except (TypeError, ValueError, IndexError):
         raise InputError(f"{where}: coordinates must be [lon, lat] number pairs") from None
     for i, (lon, lat) in enumerate(pts):

@@ -32,7 +32,7 @@ from shapely.geometry.base import BaseGeometry
 
 from planner.dubins import dubins_pair_parts, dubins_words
 from planner.errors import PlanningError
-from planner.path import Pose, Segment, Straight, path_length
+from planner.path import Pose, Segment, Straight, as_pose, path_length
 from planner.workers import result, submit, workers
 
 DEFAULT_MARGIN = 1.0  # metres
@@ -124,6 +124,11 @@ class NoFlyMap:
         # The flown paths are checked against the zones proper; the inflation only guides.
         sets(self, "inflated", self._graph(0).obstacle if polygons else union)
 
+    @property
+    def clearance_m(self) -> float:
+        """The clearance in metres (`clearance`, the turn radius where none was given)."""
+        return self.radius if self.clearance is None else self.clearance
+
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Distance from each point (K, 2) to the nearest zone (inf without zones)."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
@@ -135,7 +140,7 @@ class NoFlyMap:
         """The visibility graph of clearance level `level`, built on first use."""
         if level not in self._graphs:
             self._graphs[level] = _build_graph(
-                self.union, self.clearance * _CLEARANCE_STEPS[level] + self.margin
+                self.union, self.clearance_m * _CLEARANCE_STEPS[level] + self.margin
             )
         return self._graphs[level]
 
@@ -270,8 +275,7 @@ class _Planner:
 
         Deterministic (caches only save work), so `detour_lengths` and `safe_transition` agree.
         """
-        q0 = tuple(float(v) for v in q0)
-        q1 = tuple(float(v) for v in q1)
+        q0, q1 = as_pose(q0), as_pose(q1)
         if not plain_known_blocked:
             self.check_endpoint(q0, "start pose")
             self.check_endpoint(q1, "end pose")
@@ -280,7 +284,7 @@ class _Planner:
                 return plain
         best = self.detours([(q0, q1)])[0]
         if best is None:
-            tried = ", ".join(f"{self.nofly.clearance * s:g}" for s in _CLEARANCE_STEPS)
+            tried = ", ".join(f"{self.nofly.clearance_m * s:g}" for s in _CLEARANCE_STEPS)
             raise PlanningError(
                 f"no safe transition from ({q0[0]:.1f}, {q0[1]:.1f}) to ({q1[0]:.1f}, "
                 f"{q1[1]:.1f}) around the no-fly zones with turn radius {self.radius:g} m "
@@ -294,12 +298,12 @@ class _Planner:
         The legs of every pair's canonical detour, and then the pairs' other words, are checked
         in batches: the same answers as pair by pair.
         """
-        pairs = [(tuple(float(v) for v in q0), tuple(float(v) for v in q1)) for q0, q1 in pairs]
+        pairs = [(as_pose(q0), as_pose(q1)) for q0, q1 in pairs]
         for q0, q1 in pairs:
             self.check_endpoint(q0, "start pose")
             self.check_endpoint(q1, "end pose")
         routes = [self._canonical_points(q0, q1) for q0, q1 in pairs]
-        legs = set()
+        legs: set[tuple[Pose, Pose]] = set()
         for (q0, q1), pts in zip(pairs, routes, strict=True):
             if pts is not None:
                 poses = [q0, *_vertex_poses(pts, False), q1]
@@ -319,7 +323,8 @@ class _Planner:
         todo = [n for n, pair in enumerate(pairs) if pair not in self._legs]
         words = []
         for n in todo:
-            limit = math.inf if bests[n] is None else path_length(bests[n])
+            best_n = bests[n]
+            limit = math.inf if best_n is None else path_length(best_n)
             words.append(
                 [(length, b) for length, b in self._words_of(*pairs[n])[1:] if length < limit]
             )
@@ -342,7 +347,7 @@ class _Planner:
         """Per pair (with its plain Dubins length): that length if its plain path is clear,
         else its detour's (inf: none)."""
         out = list(plain)
-        pairs = [(tuple(float(v) for v in q0), tuple(float(v) for v in q1)) for q0, q1 in pairs]
+        pairs = [(as_pose(q0), as_pose(q1)) for q0, q1 in pairs]
         for s in range(0, len(pairs), 4096):
             part = pairs[s : s + 4096]
             paths = [self._words_of(q0, q1)[0][1]() for q0, q1 in part]

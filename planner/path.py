@@ -7,6 +7,7 @@ counter-clockwise from +x (east), in radians.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,6 +16,11 @@ from planner.tolerance import LENGTH_EPS
 
 Point = tuple[float, float]
 Pose = tuple[float, float, float]  # x, y, heading
+
+
+def as_pose(q: Sequence[float] | np.ndarray) -> Pose:
+    """The pose (x, y, heading) of a sequence or array of three numbers, as Python floats."""
+    return (float(q[0]), float(q[1]), float(q[2]))
 
 
 @dataclass(frozen=True)

@@ -362,22 +362,22 @@ def plan_coverage(
     """
     t0 = time.perf_counter()
     cover = lanes_for(fields, options, nofly, holes)
-    holes = unary_union([*holes, *(Polygon(r) for f in fields for r in f.interiors)])
+    hole_area = unary_union([*holes, *(Polygon(r) for f in fields for r in f.interiors)])
     zones = unary_union(list(nofly))
     straight = max(options.lead_in, options.run_out)
     # a lane end facing a zone needs its straight and then a turn's radius of room
     clearance = straight + options.turn_radius
     lanes = clear_straights(cover.lanes, zones, clearance)
     if options.min_lane_length > 0:
-        lanes = lengthen_short_lanes(lanes, options.min_lane_length, holes, zones, clearance)
+        lanes = lengthen_short_lanes(lanes, options.min_lane_length, hole_area, zones, clearance)
     if [(ln.a, ln.b) for ln in lanes] != [(ln.a, ln.b) for ln in cover.lanes]:
         # what lane ends pulled back from no-fly zones and dropped short lanes left unimaged
-        keep_out = unary_union([holes, *nofly])
+        keep_out = unary_union([hole_area, *nofly])
         patches = patch_dropped(
-            fields, cover.lanes, lanes, options, keep_out, holes, zones, straight
+            fields, cover.lanes, lanes, options, keep_out, hole_area, zones, straight
         )
         lanes += patches
-    nofly_map = NoFlyMap(list(nofly), options.turn_radius) if nofly else None
+    nofly_map = NoFlyMap(tuple(nofly), options.turn_radius) if nofly else None
     planned = len(lanes)
     for _ in range(_UNREACHABLE_ROUNDS):
         cover = replace(cover, lanes=tuple(lanes))
@@ -414,7 +414,9 @@ def plan_coverage(
             coverage_fraction(f, cover.lanes, options.spacing) * f.area for f in fields
         )
         / area.area,
-        lane_length_over_holes_m=length_over(cover.lanes, holes) if not holes.is_empty else 0.0,
+        lane_length_over_holes_m=length_over(cover.lanes, hole_area)
+        if not hole_area.is_empty
+        else 0.0,
         transects=len(route.transects),
         # lanes left out: no turn onto them clears a no-fly zone beside them
         unreachable_lanes=planned - len(cover.lanes),

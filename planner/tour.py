@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from planner.errors import PlanningError, UnreachableLane
-from planner.path import Point, Pose, Segment
+from planner.path import Point, Pose, Segment, as_pose
 from planner.progress import report
 from planner.route import Route, Transect
 from planner.tolerance import LENGTH_EPS
@@ -336,7 +336,8 @@ def _orient(dx: np.ndarray, order: Sequence[int]) -> tuple[list[bool], float]:
     k = len(order)
     n = 2 * k
     size = n + 2
-    flat = memoryview(np.ascontiguousarray(dx).reshape(-1))
+    # numpy's stubs give ndarray its buffer protocol (__buffer__) only from Python 3.12 on
+    flat: memoryview[float] = memoryview(np.ascontiguousarray(dx).reshape(-1))  # type: ignore[arg-type]
     first = order[0]
     acc0, acc1 = flat[n * size + 2 * first], flat[n * size + 2 * first + 1]
     choice: list[tuple[bool, bool]] = [(False, False)]
@@ -453,7 +454,8 @@ class _LocalSearch:
         self.k = k
         self.size = 2 * k + 2
         self.dx = np.ascontiguousarray(dx)
-        self.flat = memoryview(self.dx.reshape(-1))
+        # as in _orient: a float64 buffer
+        self.flat: memoryview[float] = memoryview(self.dx.reshape(-1))  # type: ignore[arg-type]
         self.asym = asym
         # Gains below this are rounding, not improvement (also guarantees termination).
         self.tol = 1e-10 * max(1.0, float(np.abs(self.dx).max()))
@@ -613,7 +615,7 @@ class _LocalSearch:
                 _, i, j = move
                 lo, hi = 2 * i + 1, 2 * j + 1
                 seq[lo:hi] = seq[lo:hi][::-1]
-                touched = (seq[lo - 1], seq[lo], seq[hi - 1], seq[hi])
+                touched: tuple[int, ...] = (seq[lo - 1], seq[lo], seq[hi - 1], seq[hi])
             else:
                 _, m0, m1, t, flip = move
                 cs, ce = 2 * m0 + 1, 2 * m1 + 3
@@ -783,7 +785,7 @@ def plan_route(
         if c2:
             cost = cost + c2 * _angle_between(out_pose[:, None, 2], in_pose[None, :, 2])
             start_cost = start_cost + c2 * _angle_between(start_q[2], in_pose[:, 2])
-            if end_cost is not None:
+            if end_cost is not None and end_q is not None:
                 end_cost = end_cost + c2 * _angle_between(out_pose[:, 2], end_q[2])
         tour = _solve(cost, start_cost, end_cost, time_budget_s)
         if not math.isfinite(tour.cost):
@@ -803,8 +805,8 @@ def plan_route(
         t = Transect(pa, pb, ids[lane], cells[lane])
         transects.append(t.reversed() if r else t)
         entry = 2 * lane + (1 if r else 0)
-        poses_in.append(tuple(float(v) for v in in_pose[entry]))
-        poses_out.append(tuple(float(v) for v in out_pose[entry ^ 1]))
+        poses_in.append(as_pose(in_pose[entry]))
+        poses_out.append(as_pose(out_pose[entry ^ 1]))
 
     s_pose: Pose = (float(start_q[0]), float(start_q[1]), float(start_q[2]))
     e_pose: Pose | None = (

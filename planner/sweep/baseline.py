@@ -46,7 +46,8 @@ def _main_cost(
     field: Polygon, theta: float, spacing: float, holes: _Holes, rules: LaneRules
 ) -> tuple[int, float, float]:
     """`_flown_cost` of the field's main lanes (no fitting), without building the lanes."""
-    count, lengths = 0, []
+    count = 0
+    lengths: list[float] = []
     for frame, lines in _main_lines([field], [theta], spacing, holes, False, rules):
         pc = _pieces(lines, holes, frame, spacing, gap=rules.gap)
         count += len(pc.src)

@@ -257,7 +257,7 @@ class _Cutter:
                 [vis.Polygon([vis.Point(float(x), float(y)) for x, y in r]) for r in rings]
             )
             self._env = env if env.is_valid(EPS) else None
-        return self._env  # type: ignore[return-value]
+        return self._env
 
     def cut_space(self, a: float) -> list[tuple[int, float, float]]:
         """Pieces (edge, t0, t1) of the outline visible from ring position a (Algorithm 7, 4).

@@ -137,7 +137,8 @@ def _share_out(
         if not lenient and any(strands(r) for r, _ in got):
             errors.append("a lane beside a no-fly zone cannot be reached")
             return None
-        return None if any(r is None for r, _ in got) else [r for r, _ in got]
+        routes = [r for r, _ in got if r is not None]
+        return routes if len(routes) == len(got) else None
 
     def nearest(poly: Polygon) -> int:
         return min(range(n), key=lambda v: (poly.distance(Point(starts[v][:2])), v))

@@ -133,6 +133,8 @@ class _RouteModel(_Objective):
     planned route. Also offers the chords of the lane grid as cuts (whole strips either side).
     """
 
+    theta: float  # the lane grid's direction: always given here
+
     def __init__(
         self,
         starts: Sequence[tuple[float, float]],
