@@ -29,7 +29,7 @@ from planner.plan import Coverage, PlanOptions, plan_coverage
 from planner.progress import report
 from planner.route import Route
 from planner.team import cell_options, plan_team
-from planner.team_fields import plan_team_fields
+from planner.team.fields import plan_team_fields
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,7 @@ def plan_job(
     A team (vehicles > 1) splits the field with planner.team, starting from the cells drawn in
     the field file (`job.cells`, one per vehicle, kept with their vehicles if the file names
     them) or from area-balanced strips; reopt=False keeps that initial split. Several fields
-    are shared out in pieces (planner.team_fields; reopt=False: the first allotment).
+    are shared out in pieces (planner.team.fields; reopt=False: the first allotment).
 
     Vehicle k (from 1) flies `altitude_step_m` x (k - 1) above the settings' altitudes
     (`MissionSettings.raised`), so that no two cross at one altitude; lanes and photos stay
@@ -244,7 +244,7 @@ def _drawn(job: LocalJob) -> list | None:
 def _fields_team(
     job: LocalJob, options: PlanOptions, starts: list[Pose], ends: list, reopt: bool
 ) -> tuple[list[Route], Coverage, list[int], dict]:
-    """Several fields shared out among the vehicles in pieces (planner.team_fields), as
+    """Several fields shared out among the vehicles in pieces (planner.team.fields), as
     `_field_team`."""
     drawn, pinned = _drawn(job), bool(job.cell_vehicles)
     tp = plan_team_fields(
