@@ -25,6 +25,7 @@ demo: setup
 test: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/mypy geo planner
 	$(BIN)/python -m pytest
 
 # The property tests on new random fields (`make test` draws the same ones every run), a few
