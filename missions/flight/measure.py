@@ -121,7 +121,7 @@ def headings(xy: np.ndarray) -> np.ndarray:
     pts = np.asarray(xy, dtype=float).reshape(-1, 2)
     if len(pts) < 2:
         return np.zeros(len(pts))
-    d = np.gradient(pts, axis=0)
+    d = np.asarray(np.gradient(pts, axis=0))
     return np.arctan2(d[:, 1], d[:, 0])
 
 

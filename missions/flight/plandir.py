@@ -86,7 +86,9 @@ def _json(path: Path) -> dict:
 
 def _areas(path: Path) -> tuple[list[Polygon], list[Polygon], dict[int, list[Polygon]]]:
     doc = _json(path)
-    fields, nofly, cells = [], [], {}
+    fields: list[Polygon] = []
+    nofly: list[Polygon] = []
+    cells: dict[int, list[Polygon]] = {}
     for k, feat in enumerate(doc.get("features") or []):
         props = feat.get("properties") or {}
         role = props.get("role")

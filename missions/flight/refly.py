@@ -18,6 +18,7 @@ from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
 from geo.job import LocalJob
+from missions import rules
 from missions.aircraft.vehicle import MissionSettings
 from missions.errors import MissionError
 from missions.flight.plandir import PlanDir
@@ -28,7 +29,7 @@ WIDEN = 0.25
 """Each gap is widened by this many lane spacings before it is planned."""
 
 
-def _setting(plan: PlanDir, key: str, default: float | None = None) -> float | None:
+def _setting(plan: PlanDir, key: str, default: float) -> float:
     entry = (plan.summary.get("settings") or {}).get(key)
     value = entry.get("value") if isinstance(entry, dict) else None
     return float(value) if value is not None else default
@@ -36,7 +37,7 @@ def _setting(plan: PlanDir, key: str, default: float | None = None) -> float | N
 
 def refly_fields(plan: PlanDir, gaps: Sequence[Polygon]) -> list[Polygon]:
     """The gaps as fields to plan: widened, clipped to the area to image, CCW."""
-    out = []
+    out: list[Polygon] = []
     for g in gaps:
         grown = g.buffer(WIDEN * plan.spacing_m, join_style="mitre")
         piece = shapely.make_valid(shapely.intersection(grown, plan.area))
@@ -53,12 +54,12 @@ def write_refly(plan: PlanDir, gaps: Sequence[Polygon], out_dir: str | Path) -> 
     fields = refly_fields(plan, gaps)
     if not fields:
         return {"written": False, "reason": "no gaps to image"}
-    radius = _setting(plan, "turn_radius_m", plan.summary.get("turn_radius_m"))
-    if radius is None:
+    radius = _setting(plan, "turn_radius_m", float(plan.summary.get("turn_radius_m") or 0.0))
+    if not radius > 0:
         return {"written": False, "reason": "summary.json has no turn radius"}
     settings = MissionSettings(
-        altitude_m=_setting(plan, "altitude_m", plan.summary.get("altitude_m", 120.0)),
-        airspeed_ms=_setting(plan, "airspeed_ms", 15.0),
+        altitude_m=_setting(plan, "altitude_m", float(plan.summary.get("altitude_m", 120.0))),
+        airspeed_ms=_setting(plan, "airspeed_ms", rules.AIRSPEED_MS),
         trigger_distance_m=plan.trigger_m,
     )
     options = PlanOptions(plan.spacing_m, radius, min_lane_length=settings.switch_distance_m)

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, MultiLineString, MultiPoint, mapping
+from shapely.geometry import LineString, MultiLineString, MultiPoint, Polygon, mapping
 from shapely.geometry.base import BaseGeometry
 
 from missions.files.atomic import OutputDir
@@ -91,7 +91,7 @@ def _local_flight(plan: PlanDir, sortie: Sortie, log: FlightLog) -> _Flight:
     # a lone photo's strip lies along the direction flown at that moment
     hdg = measure.headings(f.xy)
     k = np.clip(np.searchsorted(f.t, log.photo_t), 0, max(0, len(f.t) - 1))
-    f.photo_lines = measure.photo_lines(f.photos, trig, hdg[k] if len(hdg) else None)
+    f.photo_lines = measure.photo_lines(f.photos, trig, hdg[k].tolist() if len(hdg) else None)
     on = log.camera_on()
     if not log.camera and len(log.photo_t):
         # no vehicle_command in the log: the camera counts as on from each run's first photo
@@ -188,8 +188,8 @@ def _vehicle_report(plan: PlanDir, v: Vehicle, flights: list[_Flight], sysid: in
 
 
 def _report(
-    plan: PlanDir, flights: Mapping[int, list[_Flight]], sysids: Mapping[int, int]
-) -> tuple[dict, list]:
+    plan: PlanDir, flights: Mapping[int, list[_Flight]], sysids: Mapping[int, int | None]
+) -> tuple[dict, list[tuple[dict, BaseGeometry]], list[Polygon]]:
     """The report (flown.json), the features of flown.geojson and the tolerant gaps."""
     vehicles = [_vehicle_report(plan, v, flights[v.id], sysids.get(v.id)) for v in plan.vehicles]
     every = [f for v in plan.vehicles for f in flights[v.id] if f.log is not None]
@@ -294,17 +294,18 @@ def _match(
     """Each vehicle's logs, in the order given, and how they were matched."""
     ids = [v.id for v in plan.vehicles]
     got = [log.sysid for log in logs]
+    known = sorted({s for s in got if s is not None})
     if sysids:
         unknown = sorted(set(sysids) - set(ids))
         if unknown:
             raise FlightError(f"sysids name vehicle {unknown[0]}, but the plan has no such vehicle")
         by_sysid = {s: v for v, s in sysids.items()}
         how = "by MAV_SYS_ID, as given"
-    elif None not in got and set(got) <= set(ids):
+    elif None not in got and set(known) <= set(ids):
         by_sysid, how = {v: v for v in ids}, "by MAV_SYS_ID (vehicle K flew as sysid K)"
-    elif None not in got and len(set(got)) == len(ids):
+    elif None not in got and len(known) == len(ids):
         # PX4 SITL instance i flies as sysid i + 1: the lowest sysid is vehicle 1, and so on
-        by_sysid = dict(zip(sorted(set(got)), ids, strict=True))
+        by_sysid = dict(zip(known, ids, strict=True))
         how = "by MAV_SYS_ID in ascending order (lowest sysid = vehicle 1)"
     else:
         out: dict[int, list[FlightLog]] = {v: [] for v in ids}
@@ -316,10 +317,10 @@ def _match(
         return out, "by order (vehicle 1's sorties first, then vehicle 2's, ...)"
     out = {v: [] for v in ids}
     for log in logs:
-        vid = by_sysid.get(log.sysid) if log.sysid is not None else None
-        if vid is None:
+        found = by_sysid.get(log.sysid) if log.sysid is not None else None
+        if found is None:
             raise FlightError(f"{log.path}: sysid {log.sysid} is none of the plan's vehicles")
-        out[vid].append(log)
+        out[found].append(log)
     return out, how
 
 
@@ -344,7 +345,7 @@ def flown(
     """
     if not logs:
         raise FlightError("no flight log given")
-    plan = read_plan_dir(plan_dir)
+    plan = read_plan_dir(Path(plan_dir))
     read = [read_flight(p) for p in logs]
     matched, how = _match(plan, read, sysids)
     assigned = {}
@@ -366,7 +367,7 @@ def flown(
     if refly_dir is not None:
         from missions.flight.refly import write_refly
 
-        report["refly"] = write_refly(plan, gaps, refly_dir)
+        report["refly"] = write_refly(plan, gaps, Path(refly_dir))
     if write:
         _write(Path(out_dir) if out_dir is not None else plan.path, report, _geojson(plan, feats))
     return report
@@ -403,7 +404,7 @@ def simulate(
     from missions.flight.fly import fly_sortie
     from missions.flight.sitl import Sitl
 
-    plan = read_plan_dir(out_dir)
+    plan = read_plan_dir(Path(out_dir))
     limits = {
         (v.id, s.number): sim_limit_s or 2.0 * (s.planned_time_s or 1800.0) + 600.0
         for v in plan.vehicles
@@ -467,7 +468,7 @@ def simulate(
         wall = time.monotonic() - t0
         assigned, copies = {}, {}
         for v in plan.vehicles:
-            rows = []
+            rows: list[tuple[Sortie, FlightLog | None, str | None]] = []
             for j, s in enumerate(v.sorties):
                 rs = results.get(v.id, [])
                 r = rs[j] if j < len(rs) else None
