@@ -118,6 +118,23 @@ def violations(
     return out
 
 
+def enforce(report: dict, landing: bool = True) -> None:
+    """Raise CheckFailed naming the rules a checked set of missions breaks (nothing written).
+
+    Where no-fly zones cover part of the fields, lanes stop short of them (run-outs, turns) and
+    patches do what they can: that coverage is reported, not yet held to the rule.
+    """
+    partial = "nofly_field_fraction" in report
+    broken = violations(
+        report, min_coverage=0.0 if partial else rules.COVERAGE_MIN, landing=landing
+    )
+    if broken:
+        raise CheckFailed(
+            f"the missions break the rules of swathwing's own checks ({'; '.join(broken)})"
+            ": nothing written; please report the field"
+        )
+
+
 def photo_count(items: Sequence[MissionItem], frame: LocalFrame, switch: float) -> int:
     """Photos a mission takes: one at each camera start, then one per trigger distance."""
     pts, camera = mission_polyline(items, frame)

@@ -22,7 +22,7 @@ from missions import rules
 from missions.aircraft.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP, PRESETS
 from missions.aircraft.profile import load_profile
 from missions.aircraft.vehicle import MissionSettings, turn_radius
-from missions.build.check import CheckFailed, violations
+from missions.build.check import enforce
 from missions.build.geometry import imaging_spans, mission_polyline, span_polyline
 from missions.errors import MissionError
 from missions.files.atomic import write_text_atomic
@@ -297,20 +297,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 altitude_step_m=args.altitude_step,
                 landings=landings,
             )
-            # where no-fly zones cover part of the field, lanes stop short of them (run-outs,
-            # turns) and patches do what they can: that coverage is reported, not held to the
-            # rule
-            partial = "nofly_field_fraction" in plan.check
-            broken = violations(
-                plan.check,
-                min_coverage=0.0 if partial else rules.COVERAGE_MIN,
-                landing=settings.end == "land",
-            )
-            if broken:
-                raise CheckFailed(
-                    f"the missions break the rules of swathwing's own checks ({'; '.join(broken)})"
-                    ": nothing written; please report the field"
-                )
+            enforce(plan.check, landing=settings.end == "land")
             info = write_outputs(plan, args.output, used, preview=not args.no_preview)
         finally:
             bars.clear()
@@ -715,8 +702,16 @@ def cmd_flown(args: argparse.Namespace) -> int:
     report = flown(args.logs, args.plan, refly_dir=args.refly)
     if args.json:
         print(json.dumps(report, indent=1))
-    else:
-        _print_flown(report, args.plan)
+        return 0
+    _print_flown(report, args.plan)
+    refly = report.get("refly")
+    if refly is not None and refly.get("written"):
+        print(
+            f"refly: {refly['gaps']} gaps ({refly['area_m2']:.0f} m2), {refly['items']} items, "
+            f"{refly['flight_time_s'] / 60.0:.1f} min, written to {refly['dir']}"
+        )
+    elif refly is not None:
+        print(f"refly: nothing written: {refly['reason']}")
     return 0
 
 
@@ -1145,13 +1140,23 @@ def build_parser() -> argparse.ArgumentParser:
         "trigger events and track, and report what the photos imaged of the field planned in "
         "PLAN_DIR (the same figures and --json keys as simulate), writing flown.json and "
         "flown.geojson (tracks, camera-on legs, photos, gaps) to PLAN_DIR. A log goes to the "
-        "vehicle whose id is its MAV_SYS_ID, else by order.",
-        epilog=_examples("flown log/12_31_07.ulg --plan out --json"),
+        "vehicle whose id is its MAV_SYS_ID; logs of other sysids, one per vehicle, go by "
+        "ascending sysid (PX4 SITL instance i flies as sysid i+1); logs without one go by "
+        "order. A vehicle's logs are its sorties, in the order given.",
+        epilog=_examples(
+            "flown log/12_31_07.ulg --plan out --json",
+            "flown v1.ulg v2.ulg --plan out-team --refly out-refly",
+        ),
         formatter_class=_Help,
     )
     p.add_argument("logs", nargs="+", metavar="LOG.ulg", help="PX4 flight logs")
     p.add_argument("--plan", required=True, metavar="DIR", help="output directory of the plan")
-    p.add_argument("--refly", metavar="DIR", help=argparse.SUPPRESS)
+    p.add_argument(
+        "--refly",
+        metavar="DIR",
+        help="also plan a mission (every format, landing included, no-fly zones kept) that "
+        "images only the gaps, into DIR",
+    )
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.set_defaults(func=cmd_flown)
     return ap

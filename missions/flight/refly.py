@@ -20,9 +20,11 @@ from shapely.geometry.polygon import orient
 from geo.job import LocalJob
 from missions import rules
 from missions.aircraft.vehicle import MissionSettings
+from missions.build.check import CheckFailed, enforce
 from missions.errors import MissionError
 from missions.flight.plandir import PlanDir
 from missions.job import plan_job, write_outputs
+from planner.errors import PlanningError
 from planner.plan import PlanOptions
 
 WIDEN = 0.25
@@ -75,8 +77,9 @@ def write_refly(plan: PlanDir, gaps: Sequence[Polygon], out_dir: str | Path) -> 
     )
     try:
         planned = plan_job(job, options, settings, launches=[(float(x[0]), float(y[0]), None)])
+        enforce(planned.check, landing=settings.end == "land")
         info = write_outputs(planned, out_dir, preview=False)
-    except MissionError as e:
+    except (MissionError, PlanningError, CheckFailed) as e:
         return {"written": False, "reason": f"the planner refused the gaps: {e}"}
     v = info["vehicles"][0]
     return {
