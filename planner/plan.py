@@ -20,7 +20,8 @@ from planner.layout import baseline_layout, min_turn_layout
 from planner.path import Pose
 from planner.route import Route
 from planner.sweep import Lane, LaneRules, polygonal, sweep
-from planner.tolerance import LENGTH_EPS
+from planner.sweep.patch import COVERAGE_TARGET
+from planner.tolerance import AREA_EPS, LENGTH_EPS
 from planner.tour import plan_route
 
 STRATEGIES = ("min-turn", "boustrophedon")
@@ -31,6 +32,10 @@ NOFLY_MARGIN = 2.0 * DEFAULT_MARGIN
 _UNREACHABLE_ROUNDS = 3
 # an area a dropped short lane left unimaged is patched when larger than this times d²
 _PATCH_MIN_AREA = 0.01
+# Rounds of patching beside no-fly zones (each sweeps what the last one left).
+_PATCH_ROUNDS = 3
+# Zone and hole edges shorter than this give no direction of their own to patch along (m).
+_MIN_EDGE = 10.0
 # unimaged pieces smaller than this (m²) do not keep a lane end out (trim_imaged_ends), and
 # ends are not pulled in by less than _TRIM_MIN (m)
 _TRIM_SLIVER = 0.5
@@ -292,8 +297,10 @@ def patch_dropped(
     holes: BaseGeometry,
     zones: BaseGeometry,
     straight: float,
+    around: BaseGeometry | None = None,
 ) -> tuple[Lane, ...]:
-    """Lanes over what the short lanes dropped by `lengthen_short_lanes` would have imaged.
+    """Lanes over what the short lanes dropped by `lengthen_short_lanes` would have imaged,
+    and over what no lane images near `around` (default: the zones; lanes stop at them).
 
     A piece of lane between two holes, too short for the camera to switch on and off and
     unable to grow, leaves its strip unimaged. Each such uncovered piece of the fields is swept
@@ -305,31 +312,56 @@ def patch_dropped(
     kept = {(ln.a, ln.b) for ln in after}
     dropped = [ln for ln in before if (ln.a, ln.b) not in kept]
     area = unary_union(list(fields)).difference(keep_out)
-    lost = (
-        lane_footprint(dropped, d)
-        .intersection(area)
-        .difference(lane_footprint(after, d))
-        .buffer(0.0)
+    # what the dropped lanes imaged, and what no lane images beside a zone (lanes stop at it)
+    near = zones if around is None else around
+    reach = lane_footprint(dropped, d)
+    if not near.is_empty:
+        grown = near.buffer(straight + options.turn_radius + d, join_style="mitre")
+        reach = shapely.union(reach, grown, grid_size=LENGTH_EPS)
+    # snap-rounded overlays refuse mixed dimensions: only the areal parts go on
+    inside = polygonal(
+        shapely.intersection(polygonal(reach), polygonal(area), grid_size=LENGTH_EPS)
     )
-    if not zones.is_empty:
-        # patch lanes keep a turn radius (and the margin) from the zones beside them, so that
-        # the tour can turn onto them: ground nearer than that less half a strip is not swept
-        near = options.turn_radius + NOFLY_MARGIN - d / 2.0
-        if near > 0.0:
-            lost = lost.difference(zones.buffer(near, join_style="mitre"))
-    patches: list[Lane] = []
-    for piece in getattr(lost, "geoms", [lost]):
-        if not isinstance(piece, Polygon) or piece.area < _PATCH_MIN_AREA * d * d:
-            continue
-        lanes = min(
-            (sweep(piece, [piece], [th], d, keep_out=keep_out) for th in _axes(piece)),
-            key=lambda ls: (sum(ln.length < options.min_lane_length for ln in ls), len(ls)),
-        )
-        cell = next((ln.cell for ln in dropped if piece.distance(_segment(ln)) < d), 0)
-        patches += [replace(ln, cell=cell) for ln in lanes]
+    lost = polygonal(shapely.difference(inside, lane_footprint(after, d), grid_size=LENGTH_EPS))
     clearance = straight + options.turn_radius
-    patches = list(clear_straights(patches, zones, clearance))
-    return lengthen_short_lanes(patches, options.min_lane_length, holes, zones, clearance)
+
+    def fly(lanes: Sequence[Lane]) -> list[Lane]:
+        cleared = clear_straights(lanes, zones, clearance)
+        return list(lengthen_short_lanes(cleared, options.min_lane_length, holes, zones, clearance))
+
+    patches: list[Lane] = []
+    for _ in range(_PATCH_ROUNDS):
+        found: list[Lane] = []
+        for piece in getattr(lost, "geoms", [lost]):
+            if not isinstance(piece, Polygon) or piece.area < _PATCH_MIN_AREA * d * d:
+                continue
+
+            def rank(lanes: list[Lane], piece: Polygon = piece) -> tuple[float, int]:
+                # what a sweep images once its ends are pulled back from the zones and its
+                # short lanes grown or dropped (along a zone's edge, not into it; along a
+                # corridor between holes, not across it), then fewest lanes
+                flown = fly(lanes)
+                imaged = lane_footprint(flown, d).intersection(piece).area if flown else 0.0
+                return (-round(imaged / (d * d), 1), len(flown))
+
+            thetas = [*_axes(piece), *_edge_axes(near, piece, d)]
+            lanes = min(
+                (
+                    _clear_of(sweep(piece, [piece], [th], d, keep_out=keep_out), zones)
+                    for th in thetas
+                ),
+                key=rank,
+            )
+            cell = next((ln.cell for ln in dropped if piece.distance(_segment(ln)) < d), 0)
+            found += [replace(ln, cell=cell) for ln in lanes]
+        found = fly(found)
+        if not found:
+            break
+        patches += found
+        # a sweep of a piece reaching round a zone's corner leaves the part its pulled-back
+        # lanes do not image: the next round sweeps that along the zone's other edge
+        lost = polygonal(shapely.difference(lost, lane_footprint(found, d), grid_size=LENGTH_EPS))
+    return tuple(patches)
 
 
 def _axes(piece: Polygon) -> tuple[float, float]:
@@ -337,6 +369,46 @@ def _axes(piece: Polygon) -> tuple[float, float]:
     xy = np.asarray(piece.minimum_rotated_rectangle.exterior.coords)
     e = xy[1:3] - xy[0:2]
     return (math.atan2(e[0, 1], e[0, 0]), math.atan2(e[1, 1], e[1, 0]))
+
+
+def _imaged(
+    fields: Sequence[Polygon], lanes: Sequence[Lane], d: float, keep_out: BaseGeometry
+) -> float:
+    """Fraction of the fields outside `keep_out` that the lanes image."""
+    area = polygonal(
+        shapely.difference(unary_union(list(fields)), polygonal(keep_out), grid_size=LENGTH_EPS)
+    )
+    if area.area <= AREA_EPS:
+        return 1.0
+    covered = shapely.intersection(lane_footprint(lanes, d), area, grid_size=LENGTH_EPS).area
+    return covered / area.area
+
+
+def _clear_of(lanes: Sequence[Lane], zones: BaseGeometry) -> list[Lane]:
+    """The lanes at least the margin from every zone: on a zone's edge, no pose on a lane
+    clears the zone and the tour cannot fly it."""
+    if zones.is_empty or not lanes:
+        return list(lanes)
+    far = shapely.distance(shapely.linestrings([[ln.a, ln.b] for ln in lanes]), zones)
+    return [ln for ln, f in zip(lanes, far, strict=True) if f > NOFLY_MARGIN]
+
+
+def _edge_axes(near: BaseGeometry, piece: Polygon, d: float) -> list[float]:
+    """The directions of the zone and hole edges beside `piece` (lanes along them run out
+    clear of a zone, and fit between two holes)."""
+    out: list[float] = []
+    for zone in getattr(near, "geoms", [near]):
+        if not isinstance(zone, Polygon) or zone.is_empty or zone.distance(piece) > d:
+            continue
+        xy = np.asarray(zone.exterior.coords)
+        for p, q in zip(xy[:-1], xy[1:], strict=True):
+            if LineString([p, q]).distance(piece) <= d and np.hypot(*(q - p)) > _MIN_EDGE:
+                # a sweep direction is across its lanes: lanes along the edge, and across it
+                edge = math.atan2(q[1] - p[1], q[0] - p[0])
+                for th in ((edge + math.pi / 2.0) % math.pi, edge % math.pi):
+                    if all(abs(th - t) > 1e-6 for t in out):
+                        out.append(th)
+    return out
 
 
 def _segment(lane: Lane) -> LineString:
@@ -374,15 +446,23 @@ def plan_coverage(
     lanes = clear_straights(cover.lanes, zones, clearance)
     if options.min_lane_length > 0:
         lanes = lengthen_short_lanes(lanes, options.min_lane_length, hole_area, zones, clearance)
+    keep_out = unary_union([hole_area, *nofly])
     if [(ln.a, ln.b) for ln in lanes] != [(ln.a, ln.b) for ln in cover.lanes]:
         # what lane ends pulled back from no-fly zones and dropped short lanes left unimaged
-        keep_out = unary_union([hole_area, *nofly])
         patches = patch_dropped(
             fields, cover.lanes, lanes, options, keep_out, hole_area, zones, straight
         )
         lanes += patches
+    around = unary_union([zones, hole_area])
+    if not around.is_empty and _imaged(fields, lanes, options.spacing, keep_out) < COVERAGE_TARGET:
+        # ground beside holes and zones no lane reaches (a corridor between two holes, a
+        # team cell's corner at a hole): swept along their edges
+        lanes += patch_dropped(
+            fields, lanes, lanes, options, keep_out, hole_area, zones, straight, around
+        )
     nofly_map = NoFlyMap(tuple(nofly), options.turn_radius) if nofly else None
-    planned = len(lanes)
+    left_out = 0
+    banned: set[tuple[tuple[float, float], tuple[float, float]]] = set()
     for _ in range(_UNREACHABLE_ROUNDS):
         cover = replace(cover, lanes=tuple(lanes))
         if not cover.lanes:
@@ -405,7 +485,16 @@ def plan_coverage(
             if not e.lanes or len(e.lanes) == len(lanes):
                 raise
             drop = set(e.lanes)
+            boxed = [ln for k, ln in enumerate(lanes) if k in drop]
+            banned |= {(ln.a, ln.b) for ln in boxed}
+            left_out += len(boxed)
             lanes = tuple(ln for k, ln in enumerate(lanes) if k not in drop)
+            if not zones.is_empty:
+                # their ground swept again along the zones' edges, where a turn may clear
+                again = patch_dropped(
+                    fields, [*lanes, *boxed], lanes, options, keep_out, hole_area, zones, straight
+                )
+                lanes += tuple(ln for ln in again if (ln.a, ln.b) not in banned)
     else:
         raise UnreachableLane("no tour avoids the no-fly zones: some lane cannot be reached")
     area = unary_union(list(fields))
@@ -423,7 +512,7 @@ def plan_coverage(
         else 0.0,
         transects=len(route.transects),
         # lanes left out: no turn onto them clears a no-fly zone beside them
-        unreachable_lanes=planned - len(cover.lanes),
+        unreachable_lanes=left_out,
         runtime_s=time.perf_counter() - t0,
     )
     return cover, replace(route, metrics=metrics)

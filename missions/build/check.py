@@ -94,15 +94,13 @@ class CheckFailed(RuntimeError):
     written out."""
 
 
-def violations(
-    report: dict, min_coverage: float = rules.COVERAGE_MIN, landing: bool = True
-) -> list[str]:
+def violations(report: dict, landing: bool = True) -> list[str]:
     """The rules a checked set of missions breaks, as short sentences (empty: all pass)."""
     out = []
     # of the field outside the no-fly zones, where those cover part of it
     coverage = report.get("coverage_outside_nofly_fraction", report["coverage_fraction"])
-    if coverage < min_coverage:
-        out.append(f"coverage {coverage:.4f} < {min_coverage}")
+    if coverage < rules.COVERAGE_MIN:
+        out.append(f"coverage {coverage:.4f} < {rules.COVERAGE_MIN}")
     if report["hole_imaging_m"] > 0.5:
         out.append(f"{report['hole_imaging_m']:.1f} m imaged over holes")
     if report["nofly_m"] > 0.0:
@@ -121,13 +119,10 @@ def violations(
 def enforce(report: dict, landing: bool = True) -> None:
     """Raise CheckFailed naming the rules a checked set of missions breaks (nothing written).
 
-    Where no-fly zones cover part of the fields, lanes stop short of them (run-outs, turns) and
-    patches do what they can: that coverage is reported, not yet held to the rule.
+    The coverage rule is never off: where no-fly zones cover part of the fields, it holds for
+    the ground outside them (`coverage_outside_nofly_fraction`).
     """
-    partial = "nofly_field_fraction" in report
-    broken = violations(
-        report, min_coverage=0.0 if partial else rules.COVERAGE_MIN, landing=landing
-    )
+    broken = violations(report, landing=landing)
     if broken:
         raise CheckFailed(
             f"the missions break the rules of swathwing's own checks ({'; '.join(broken)})"

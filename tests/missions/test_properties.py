@@ -51,6 +51,10 @@ def _plan(field: Polygon, zone: Polygon, launch: tuple, vehicles: int) -> JobPla
 # found by `make fuzz`: a snap-rounded union was refused for 1.1e-3 m² more than its two cells
 # (snapping 7 km of outline to 1 µm adds that much)
 @example(seed=463, shape="star", holes=1, vehicles=2)
+# found by CI's derandomized draw: a corridor between two holes swept across, not along it
+# (98.89 %), and a team cell's ground beside a hole no lane reached (99.08 %)
+@example(seed=6000, shape="orthogonal", holes=2, vehicles=1)
+@example(seed=3632, shape="orthogonal", holes=1, vehicles=2)
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(**JOBS)
 def test_random_field_missions_pass_the_rules(
@@ -81,25 +85,29 @@ def test_random_field_missions_pass_the_rules(
 # found by `make fuzz`: a team cell's lane boxed in beside the zone refused the whole team; it
 # is left out (and reported), and a cut that strands a lane is no candidate
 @example(seed=0, shape="orthogonal", holes=2, vehicles=2)
+# a snap-rounded overlay of the zone's neighbourhood refused a mixed-dimension input
+@example(seed=486, shape="orthogonal", holes=0, vehicles=1)
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(**JOBS)
 def test_a_nofly_zone_over_a_corner_of_random_fields(
     seed: int, shape: str, holes: int, vehicles: int
 ) -> None:
-    # The zone takes a corner of the field: its ground cannot be imaged (coverage is reported
-    # for the rest, not held to the rule), and every other rule holds.
+    # The zone takes a corner of the field: its ground cannot be imaged, the rest is held to
+    # the coverage rule like any field, and every other rule holds.
     field = _field(seed, shape, holes)
     minx, miny, maxx, maxy = field.bounds
     w, h = maxx - minx, maxy - miny
     zone = box(maxx - 0.25 * w, miny - 100.0, maxx + 100.0, miny + 0.3 * h)
     plan = _plan(field, zone, (minx - 300.0, miny, None), vehicles)
-    assert violations(plan.check, min_coverage=0.0) == []  # no-fly, holes, fillets, landing
+    assert "coverage_outside_nofly_fraction" in plan.check
+    assert violations(plan.check) == []  # coverage of the rest, no-fly, holes, fillets, landing
 
 
 def test_a_lane_boxed_in_beside_a_zone_is_left_out_and_reported() -> None:
     # Random star field 74 with a zone over its corner: one lane lies where no turn onto it
     # clears the zone. The plan was refused ("no tour avoids the no-fly zones"); the lane is
-    # now left out, counted, and every rule but coverage holds.
+    # now left out and counted, its ground swept again along the zone's edge, and every rule
+    # holds, coverage included.
     field = _field(74, "star", 2)
     minx, miny, maxx, maxy = field.bounds
     w, h = maxx - minx, maxy - miny
@@ -108,4 +116,4 @@ def test_a_lane_boxed_in_beside_a_zone_is_left_out_and_reported() -> None:
     (vehicle,) = plan.vehicles
     assert vehicle.route.metrics["unreachable_lanes"] == 1
     assert summary(plan)["vehicles"][0]["unreachable_lanes"] == 1
-    assert violations(plan.check, min_coverage=0.0) == []
+    assert violations(plan.check) == []
