@@ -4,16 +4,20 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup demo test fuzz bench clean
+.PHONY: setup demo test fuzz bench lock clean
+
+# Every install takes its versions from constraints.txt (the same numeric libraries give the
+# same files byte for byte; `make lock` rewrites it from .venv).
+PIP := $(BIN)/python -m pip install --quiet -c constraints.txt
 
 # visilibity is an sdist whose build needs SWIG: take swig from PyPI into the venv and build
 # visilibity without build isolation so that it finds it on PATH.
-$(STAMP): pyproject.toml Makefile
+$(STAMP): pyproject.toml constraints.txt Makefile
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet swig setuptools wheel
-	PATH="$(abspath $(BIN)):$$PATH" $(BIN)/python -m pip install --quiet --no-build-isolation "visilibity>=1.0.10"
-	$(BIN)/python -m pip install --quiet -e ".[test]"
+	$(PIP) --upgrade pip
+	$(PIP) swig setuptools wheel
+	PATH="$(abspath $(BIN)):$$PATH" $(PIP) --no-build-isolation "visilibity>=1.0.10"
+	$(PIP) -e ".[test]"
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -38,6 +42,12 @@ fuzz: setup
 
 bench: setup
 	$(BIN)/python tests/bench/bench_planner.py
+
+# After raising a version in .venv and a passing `make test`: pin what .venv holds.
+lock: setup
+	{ grep '^#' constraints.txt; $(BIN)/python -m pip freeze --all --exclude-editable | \
+		grep -v '^#' | sort -f; } > constraints.txt.new
+	mv constraints.txt.new constraints.txt
 
 clean:
 	rm -rf $(VENV) out .pytest_cache
