@@ -407,6 +407,9 @@ def cmd_upload(args: argparse.Namespace) -> int:
 
 def cmd_standin(args: argparse.Namespace) -> int:
     """Stand-in autopilots that take missions the way PX4 SITL vehicles do."""
+    from missions.link.extra import require_mavsdk
+
+    require_mavsdk("swathwing standin (MAVSDK's mission server)")
     from missions.link.standin import serve
 
     serve(args.vehicles, args.base_port, args.host, args.seconds)

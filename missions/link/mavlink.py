@@ -47,6 +47,7 @@ from missions.link.contract import (
     per_vehicle,
     to_wire,
 )
+from missions.link.extra import require_mavsdk
 from missions.link.readback import compare
 
 HEARTBEAT_PERIOD_S = 1.0
@@ -799,6 +800,7 @@ def upload_team(
     sysids = sorted(wires)
     reporters = {s: Reporter(s, len(wires[s]) + len(fences.get(s, [])), progress) for s in sysids}
     if via == "mavsdk":
+        require_mavsdk("the MAVSDK backend (--via mavsdk)")
         from missions.link.mavsdk_backend import upload_team_mavsdk
 
         if any(isinstance(u, Link) for u in urls):
@@ -856,6 +858,7 @@ def download(
 ) -> list[MissionItem]:
     """The mission (or fence) vehicle `sysid` holds, read over `conn` (a URL or an open Link)."""
     if via == "mavsdk":
+        require_mavsdk("the MAVSDK backend (--via mavsdk)")
         from missions.link.mavsdk_backend import download_mavsdk
 
         if isinstance(conn, Link):
