@@ -19,9 +19,7 @@ from geo.job import LocalJob
 from geo.read import load
 from geo.validate import check_coordinate
 from missions import rules
-from missions.aircraft.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP, PRESETS
-from missions.aircraft.profile import load_profile
-from missions.aircraft.vehicle import MissionSettings, turn_radius
+from missions.aircraft.camera import PRESETS
 from missions.build.check import enforce
 from missions.build.geometry import imaging_spans, mission_polyline, span_polyline
 from missions.errors import MissionError
@@ -30,10 +28,11 @@ from missions.files.drawing import plan_geojson, plan_kml
 from missions.files.mission import read_plan_items, read_waypoints, write_plan, write_waypoints
 from missions.job import plan_job, write_outputs
 from missions.preview import render_html, render_png
+from missions.settings import Choices, resolve
 from planner.altitude import min_altitude
 from planner.decompose import decompose
 from planner.errors import PlanningError
-from planner.plan import STRATEGIES, TOUR_SOLVERS, PlanOptions
+from planner.plan import STRATEGIES, TOUR_SOLVERS
 from planner.progress import reporting
 
 # Everything a user can cause; the CLI reports these on one line with exit status 2.
@@ -147,131 +146,44 @@ def _latlon(text: str, what: str, heading: bool) -> tuple[float, float, float | 
     return vals[0], vals[1], vals[2] if len(vals) == 3 else None
 
 
-def _settings_from(
-    args: argparse.Namespace, job: LocalJob
-) -> tuple[PlanOptions, MissionSettings, dict]:
-    """Plan options, mission settings (the endurance too, if any) and where each value came
-    from.
-
-    Each value is taken from the first of: its flag, the --vehicle/--camera profile, the
-    field's properties, the default; `used` records the value and its source.
-    """
-    props = job.field_properties[0]
-    used: dict[str, dict] = {}
-
-    def pick(name: str, *candidates: tuple[object, str]):
-        for value, source in candidates:
-            if value is not None:
-                used[name] = {"value": value, "source": source}
-                return value
-        return None
-
-    prof = load_profile(args.profile)
-    veh = prof.vehicle(args.vehicle) if args.vehicle else None
-    vsrc = f"vehicle '{args.vehicle}'"
-    airspeed = pick(
-        "airspeed_ms",
-        (args.airspeed, "--airspeed"),
-        (veh and veh.airspeed_ms, vsrc),
-        (rules.AIRSPEED_MS, "default"),
-    )
-    bank = pick(
-        "bank_deg",
-        (args.bank, "--bank"),
-        (veh and veh.max_bank_deg, vsrc),
-        (rules.BANK_DEG, "default"),
-    )
-    wind = pick("wind_ms", (args.wind, "--wind"), (veh and veh.wind_ms, vsrc), (0.0, "default"))
-    if args.turn_radius is not None or (veh and veh.turn_radius_m):
-        radius = pick(
-            "turn_radius_m", (args.turn_radius, "--turn-radius"), (veh and veh.turn_radius_m, vsrc)
-        )
-    elif args.airspeed is not None or args.bank is not None or args.wind is not None or veh:
-        src = "from airspeed, bank and wind"
-        radius = pick("turn_radius_m", (turn_radius(airspeed, bank, wind), src))
-    else:
-        radius = pick(
-            "turn_radius_m",
-            (props.get("turn_radius_m"), "field property turn_radius_m"),
-            (turn_radius(airspeed, bank, wind), "default airspeed and bank"),
-        )
-    cam = None
-    if args.camera:
-        camera = prof.camera(args.camera)
-        front = DEFAULT_FRONT_OVERLAP if args.front_overlap is None else args.front_overlap
-        side = DEFAULT_SIDE_OVERLAP if args.side_overlap is None else args.side_overlap
-        cam = camera.plan(
-            altitude_m=None if args.gsd else (args.altitude or rules.ALTITUDE_M),
-            gsd_cm=args.gsd,
-            front_overlap=front,
-            side_overlap=side,
-        )
-        csrc = f"camera '{camera.name}', {cam.gsd_cm:.2f} cm/px, overlaps {front:g}/{side:g} %"
-    elif args.gsd or args.front_overlap is not None or args.side_overlap is not None:
-        raise MissionError("--gsd, --front-overlap and --side-overlap need --camera")
-    altitude = pick(
-        "altitude_m",
-        (args.altitude, "--altitude"),
-        (cam and cam.altitude_m, cam and csrc),
-        (rules.ALTITUDE_M, "default"),
-    )
-    spacing = pick(
-        "lane_spacing_m",
-        (args.spacing, "--spacing"),
-        (cam and cam.lane_spacing_m, cam and csrc),
-        (props.get("lane_spacing_m"), "field property lane_spacing_m"),
-    )
-    if spacing is None:
-        raise MissionError(
-            "no lane spacing: give --spacing M or --camera NAME (the field has no lane_spacing_m)"
-        )
-    trigger = pick(
-        "trigger_distance_m",
-        (args.trigger_distance, "--trigger-distance"),
-        (cam and cam.trigger_distance_m, cam and csrc),
-        # a 3:2 sensor in landscape with equal front and side overlap triggers every 2/3 lane
-        (float(spacing) * 2.0 / 3.0, "default: 2/3 of the lane spacing"),
-    )
-    endurance = pick(
-        "endurance_min", (args.endurance, "--endurance"), (veh and veh.endurance_min, vsrc)
-    )
-    settings = MissionSettings(
-        altitude_m=altitude,
+def _choices(args: argparse.Namespace) -> Choices:
+    """The user's choices of `plan`, from its flags (None: a flag not given)."""
+    return Choices(
+        profile=args.profile,
+        vehicle=args.vehicle,
+        camera=args.camera,
+        spacing_m=args.spacing,
+        gsd_cm=args.gsd,
+        front_overlap=args.front_overlap,
+        side_overlap=args.side_overlap,
+        trigger_distance_m=args.trigger_distance,
+        altitude_m=args.altitude,
         transit_altitude_m=args.transit_altitude,
-        airspeed_ms=airspeed,
-        trigger_distance_m=trigger,
+        endurance_min=args.endurance,
+        turn_radius_m=args.turn_radius,
+        airspeed_ms=args.airspeed,
+        bank_deg=args.bank,
+        wind_ms=args.wind,
+        vehicles=args.vehicles,
+        altitude_step_m=args.altitude_step,
+        strategy=args.strategy,
+        bridge=not args.no_bridge,
+        tour_solver=args.tour_solver,
+        lead_in_m=args.lead_in,
         switch_distance_m=args.switch_distance,
         turn_step_deg=args.turn_step,
         end=args.end,
         glide_slope_deg=args.glide_slope,
-        photos_in_turns=args.photos_in_turns,
         max_items=args.max_items,
-        endurance_s=None if endurance is None else endurance * 60.0,
+        photos_in_turns=args.photos_in_turns,
     )
-    options = PlanOptions(
-        spacing=float(spacing),
-        turn_radius=float(radius),
-        lead_in=args.lead_in,
-        run_out=args.lead_in,
-        strategy=args.strategy,
-        tour_solver=args.tour_solver,
-        min_lane_length=settings.switch_distance_m,
-        bridge=not args.no_bridge,
-    )
-    return options, settings, used
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plan missions for the job and write them to the output directory."""
     job = load(args.files)
-    options, settings, used = _settings_from(args, job)
-    # drawn team cells say how many vehicles, unless --vehicles does
-    vehicles = args.vehicles or len(job.cells) or 1
-    if vehicles > 1:
-        used["altitude_step_m"] = {
-            "value": args.altitude_step,
-            "source": "--altitude-step" if args.altitude_step else "default: one altitude",
-        }
+    resolved = resolve(_choices(args), job.field_properties[0], drawn_cells=len(job.cells))
+    options, settings, used = resolved.options, resolved.settings, resolved.used
     launches = []
     for text in args.launch:
         lat, lon, hd = _latlon(text, "--launch", True)
@@ -292,7 +204,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 options,
                 settings,
                 launches,
-                vehicles=vehicles,
+                vehicles=resolved.vehicles,
                 reopt=not args.no_reopt,
                 altitude_step_m=args.altitude_step,
                 landings=landings,

@@ -1,0 +1,184 @@
+"""The settings of a planning job, resolved once: each value from the first of the user's
+choice, the --vehicle/--camera profile, the field's properties and the default, with where it
+came from.
+
+The CLI fills `Choices` from its flags (a None is a flag not given) and prints what `resolve`
+returns; the sources are named by the flags a user types (`--airspeed`), as `plan` prints them
+and `summary.json` keeps them under `settings`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from missions import rules
+from missions.aircraft.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP
+from missions.aircraft.profile import load_profile
+from missions.aircraft.vehicle import MissionSettings, turn_radius
+from missions.errors import MissionError
+from planner.plan import PlanOptions
+
+
+@dataclass(frozen=True)
+class Choices:
+    """What the user chose for a planning job; None: not chosen (a profile, the field or the
+    default decides)."""
+
+    profile: str | None = None  # TOML file added to the bundled profiles
+    vehicle: str | None = None  # vehicle profile name
+    camera: str | None = None  # camera profile name
+    spacing_m: float | None = None
+    gsd_cm: float | None = None
+    front_overlap: float | None = None  # percent
+    side_overlap: float | None = None  # percent
+    trigger_distance_m: float | None = None
+    altitude_m: float | None = None
+    transit_altitude_m: float | None = None
+    endurance_min: float | None = None
+    turn_radius_m: float | None = None
+    airspeed_ms: float | None = None
+    bank_deg: float | None = None
+    wind_ms: float | None = None
+    vehicles: int | None = None  # team size; None: one per drawn cell, else 1
+    altitude_step_m: float = 0.0
+    strategy: str = "min-turn"
+    bridge: bool = True
+    tour_solver: str = "local"
+    lead_in_m: float = rules.LEAD_IN_M  # and run-out
+    switch_distance_m: float = rules.SWITCH_DISTANCE_M
+    turn_step_deg: float = rules.TURN_STEP_DEG
+    end: str = "land"
+    glide_slope_deg: float = rules.GLIDE_SLOPE_DEG
+    max_items: int = rules.MAX_ITEMS
+    photos_in_turns: bool = False
+
+
+@dataclass(frozen=True)
+class Resolved:
+    """Plan options, mission settings (the endurance too, if any), the team size, and `used`:
+    per setting {"value", "source"}, in the order `plan` prints them."""
+
+    options: PlanOptions
+    settings: MissionSettings
+    vehicles: int
+    used: dict[str, dict[str, Any]]
+
+
+def resolve(c: Choices, field_properties: Mapping[str, Any], drawn_cells: int = 0) -> Resolved:
+    """Resolve the user's choices against the profiles, the (first) field's properties and the
+    defaults; `drawn_cells` is how many team cells the input files draw."""
+    props = field_properties
+    used: dict[str, dict[str, Any]] = {}
+
+    def pick(name: str, *candidates: tuple[Any, Any]) -> Any:
+        for value, source in candidates:
+            if value is not None:
+                used[name] = {"value": value, "source": source}
+                return value
+        return None
+
+    prof = load_profile(c.profile)
+    veh = prof.vehicle(c.vehicle) if c.vehicle else None
+    vsrc = f"vehicle '{c.vehicle}'"
+    airspeed = pick(
+        "airspeed_ms",
+        (c.airspeed_ms, "--airspeed"),
+        (veh and veh.airspeed_ms, vsrc),
+        (rules.AIRSPEED_MS, "default"),
+    )
+    bank = pick(
+        "bank_deg",
+        (c.bank_deg, "--bank"),
+        (veh and veh.max_bank_deg, vsrc),
+        (rules.BANK_DEG, "default"),
+    )
+    wind = pick("wind_ms", (c.wind_ms, "--wind"), (veh and veh.wind_ms, vsrc), (0.0, "default"))
+    if c.turn_radius_m is not None or (veh and veh.turn_radius_m):
+        radius = pick(
+            "turn_radius_m",
+            (c.turn_radius_m, "--turn-radius"),
+            (veh and veh.turn_radius_m, vsrc),
+        )
+    elif c.airspeed_ms is not None or c.bank_deg is not None or c.wind_ms is not None or veh:
+        src = "from airspeed, bank and wind"
+        radius = pick("turn_radius_m", (turn_radius(airspeed, bank, wind), src))
+    else:
+        radius = pick(
+            "turn_radius_m",
+            (props.get("turn_radius_m"), "field property turn_radius_m"),
+            (turn_radius(airspeed, bank, wind), "default airspeed and bank"),
+        )
+    cam = None
+    csrc = None
+    if c.camera:
+        camera = prof.camera(c.camera)
+        front = DEFAULT_FRONT_OVERLAP if c.front_overlap is None else c.front_overlap
+        side = DEFAULT_SIDE_OVERLAP if c.side_overlap is None else c.side_overlap
+        cam = camera.plan(
+            altitude_m=None if c.gsd_cm else (c.altitude_m or rules.ALTITUDE_M),
+            gsd_cm=c.gsd_cm,
+            front_overlap=front,
+            side_overlap=side,
+        )
+        csrc = f"camera '{camera.name}', {cam.gsd_cm:.2f} cm/px, overlaps {front:g}/{side:g} %"
+    elif c.gsd_cm or c.front_overlap is not None or c.side_overlap is not None:
+        raise MissionError("--gsd, --front-overlap and --side-overlap need --camera")
+    altitude = pick(
+        "altitude_m",
+        (c.altitude_m, "--altitude"),
+        (cam and cam.altitude_m, cam and csrc),
+        (rules.ALTITUDE_M, "default"),
+    )
+    spacing = pick(
+        "lane_spacing_m",
+        (c.spacing_m, "--spacing"),
+        (cam and cam.lane_spacing_m, cam and csrc),
+        (props.get("lane_spacing_m"), "field property lane_spacing_m"),
+    )
+    if spacing is None:
+        raise MissionError(
+            "no lane spacing: give --spacing M or --camera NAME (the field has no lane_spacing_m)"
+        )
+    trigger = pick(
+        "trigger_distance_m",
+        (c.trigger_distance_m, "--trigger-distance"),
+        (cam and cam.trigger_distance_m, cam and csrc),
+        # a 3:2 sensor in landscape with equal front and side overlap triggers every 2/3 lane
+        (float(spacing) * 2.0 / 3.0, "default: 2/3 of the lane spacing"),
+    )
+    endurance = pick(
+        "endurance_min", (c.endurance_min, "--endurance"), (veh and veh.endurance_min, vsrc)
+    )
+    settings = MissionSettings(
+        altitude_m=altitude,
+        transit_altitude_m=c.transit_altitude_m,
+        airspeed_ms=airspeed,
+        trigger_distance_m=trigger,
+        switch_distance_m=c.switch_distance_m,
+        turn_step_deg=c.turn_step_deg,
+        end=c.end,
+        glide_slope_deg=c.glide_slope_deg,
+        photos_in_turns=c.photos_in_turns,
+        max_items=c.max_items,
+        endurance_s=None if endurance is None else endurance * 60.0,
+    )
+    options = PlanOptions(
+        spacing=float(spacing),
+        turn_radius=float(radius),
+        lead_in=c.lead_in_m,
+        run_out=c.lead_in_m,
+        strategy=c.strategy,
+        tour_solver=c.tour_solver,
+        min_lane_length=settings.switch_distance_m,
+        bridge=c.bridge,
+    )
+    # drawn team cells say how many vehicles, unless the user does
+    vehicles = c.vehicles or drawn_cells or 1
+    if vehicles > 1:
+        used["altitude_step_m"] = {
+            "value": c.altitude_step_m,
+            "source": "--altitude-step" if c.altitude_step_m else "default: one altitude",
+        }
+    return Resolved(options, settings, vehicles, used)
