@@ -651,14 +651,8 @@ def _count(text: str) -> int:
     return v
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of every subcommand."""
-    ap = _Parser(
-        prog="swathwing",
-        description="Minimum-turn survey missions for teams of fixed-wing UAVs.",
-    )
-    ap.add_argument("--debug", action="store_true", help="print tracebacks of internal errors")
-    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+def _add_inspect(sub: Any) -> None:
+    """`swathwing inspect`: what the input files hold."""
     p = sub.add_parser(
         "inspect",
         help="show the fields, holes, no-fly zones and launch points of input files",
@@ -681,6 +675,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_inspect)
 
+
+def _add_plan(sub: Any) -> None:
+    """`swathwing plan`: the job, its settings and its outputs."""
     p = sub.add_parser(
         "plan",
         help="plan survey missions and write .plan, .waypoints, GeoJSON, KML and summary.json",
@@ -879,6 +876,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_plan)
 
+
+def _add_preview(sub: Any) -> None:
+    """`swathwing preview`: redraw an output directory."""
     p = sub.add_parser(
         "preview",
         help="draw a plan's output directory as a PNG map (and an offline HTML map)",
@@ -894,6 +894,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--html", action="store_true", help="also write DIR/preview.html")
     p.set_defaults(func=cmd_preview)
 
+
+def _add_upload(sub: Any) -> None:
+    """`swathwing upload`: missions to vehicles, read back."""
     p = sub.add_parser(
         "upload",
         help="upload each vehicle's mission over MAVLink, read it back and compare",
@@ -955,6 +958,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_upload)
 
+
+def _add_export(sub: Any) -> None:
+    """`swathwing export`: a mission in another format."""
     p = sub.add_parser(
         "export",
         help="convert a .plan or .waypoints mission to another format",
@@ -979,6 +985,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_export)
 
+
+def _add_standin(sub: Any) -> None:
+    """`swathwing standin`: stand-in autopilots."""
     p = sub.add_parser(
         "standin",
         help="stand-in autopilots for rehearsing an upload without aircraft (PX4 SITL layout)",
@@ -1008,6 +1017,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_standin)
 
+
+def _add_simulate(sub: Any) -> None:
+    """`swathwing simulate`: a rehearsal in PX4 SITL."""
     p = sub.add_parser(
         "simulate",
         help="rehearse the missions in PX4 SITL: fly, land, and measure what was imaged",
@@ -1048,6 +1060,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_simulate)
 
+
+def _add_flown(sub: Any) -> None:
+    """`swathwing flown`: flight logs against the plan."""
     p = sub.add_parser(
         "flown",
         help="measure flight logs (PX4 ULog) against the plan: imaged fraction, gaps",
@@ -1074,6 +1089,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.set_defaults(func=cmd_flown)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand."""
+    ap = _Parser(
+        prog="swathwing",
+        description="Minimum-turn survey missions for teams of fixed-wing UAVs.",
+    )
+    ap.add_argument("--debug", action="store_true", help="print tracebacks of internal errors")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_inspect(sub)
+    _add_plan(sub)
+    _add_preview(sub)
+    _add_upload(sub)
+    _add_export(sub)
+    _add_standin(sub)
+    _add_simulate(sub)
+    _add_flown(sub)
     return ap
 
 
