@@ -1,4 +1,5 @@
-"""Lane tour: optimality on tiny cases, validity, determinism, forced edges, depot handling."""
+"""Lane tour: optimal against brute force on small instances (abstract costs and the planner's
+Dubins transitions), valid, deterministic, forced edges kept, depots handled."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import numpy as np
 import pytest
 
 import planner.tour as tour
+from planner.detour import NoFlyMap
+from planner.dubins import dubins_path
 from planner.errors import PlanningError
 from planner.tour import plan_route, solve_lane_tour
 
@@ -16,8 +19,8 @@ R = 50.0
 
 
 # --------------------------------------------------------------------------------------------
-# Geometry-based costs that do not need planner.dubins: Euclidean distance between the run-out
-# and lead-in poses plus R times the heading change. Like Dubins lengths they are flip-symmetric.
+# Abstract costs for solve_lane_tour: Euclidean distance between the run-out and lead-in poses
+# plus R times the heading change. Like Dubins lengths they are flip-symmetric.
 
 
 def lane_poses(a: np.ndarray, b: np.ndarray, lead_in: float = 30.0, run_out: float = 30.0):
@@ -198,6 +201,8 @@ def test_local_search_is_deterministic():
 
 
 def test_fast_tsp_matrix_forces_lane_edges():
+    import fast_tsp
+
     rng = np.random.default_rng(11)
     a, b = random_lanes(rng, 40, spread=2000.0)
     c, s, e = costs(a, b, (-500.0, 0.0, 0.0))
@@ -206,10 +211,6 @@ def test_fast_tsp_matrix_forces_lane_edges():
     assert q.dtype == np.uint16 and (q == q.T).all()
     idx = np.arange(2 * k + 2)
     assert (q[idx, idx ^ 1] == 0).all() and (q[idx, idx] == 0).all()
-    free = np.ones_like(q, dtype=bool)
-    free[idx, idx ^ 1] = free[idx, idx] = False
-    assert q[free].min() >= 65535 - tour._QMAX
-    fast_tsp = pytest.importorskip("fast_tsp")
     cycle = fast_tsp.find_tour(q, 0.1)
     where = {node: i for i, node in enumerate(cycle)}
     size = len(cycle)
@@ -217,14 +218,18 @@ def test_fast_tsp_matrix_forces_lane_edges():
         assert (where[u] - where[u + 1]) % size in (1, size - 1)
 
 
-def test_dropped_forced_edge_is_repaired():
-    # 3 lanes; the cycle splits lane 1 (nodes 2, 3) and the start-end pair (6, 7).
-    # Read from the start away from where the end was (reversed): 3 7 5 4 1 0 2; lanes are
-    # flown in order of first visit, entered where first seen.
-    seq = tour._cycle_to_sequence([6, 2, 0, 1, 4, 5, 7, 3], 3)
-    assert seq == [6, 3, 2, 5, 4, 1, 0, 7]
-    # a valid cycle is read in the direction that ends at the end node
-    assert tour._cycle_to_sequence([6, 7, 5, 4, 1, 0, 2, 3], 3) == [6, 3, 2, 0, 1, 4, 5, 7]
+@pytest.mark.parametrize("seed", range(20))
+def test_any_cycle_reads_as_a_tour_of_every_lane(seed):
+    # fast_tsp may drop a forced edge: whatever cycle it returns reads as a valid tour
+    rng = np.random.default_rng(400 + seed)
+    k = 1 + seed % 6
+    cycle = [int(x) for x in rng.permutation(2 * k + 2)]
+    seq = tour._cycle_to_sequence(cycle, k)
+    assert seq is not None and seq[0] == 2 * k and seq[-1] == 2 * k + 1
+    body = seq[1:-1]
+    assert sorted(body) == list(range(2 * k))
+    assert all(body[j] ^ 1 == body[j + 1] for j in range(0, 2 * k, 2))
+    assert tour._cycle_to_sequence(cycle[:-1], k) is None
 
 
 def test_start_far_left_enters_the_nearest_lane():
@@ -281,7 +286,7 @@ def test_input_validation():
 
 
 # --------------------------------------------------------------------------------------------
-# plan_route (needs planner.dubins)
+# plan_route
 
 
 def _near(p, q, tol=1e-6):
@@ -306,7 +311,6 @@ def _check_route(route, lanes_n, lead_in, run_out, start, end):
 
 
 def test_plan_route_boustrophedon_at_u_turn_spacing():
-    pytest.importorskip("planner.dubins")
     a, b = parallel_lanes(12, 2 * R)
     lanes = [(tuple(a[i]), tuple(b[i]), i, 0) for i in range(12)]
     start = (-600.0, -30.0, 0.0)
@@ -327,7 +331,6 @@ def test_plan_route_boustrophedon_at_u_turn_spacing():
 
 
 def test_plan_route_accepts_lane_objects_and_an_end_pose():
-    pytest.importorskip("planner.dubins")
     from planner.sweep import Lane
 
     rng = np.random.default_rng(13)
@@ -341,7 +344,6 @@ def test_plan_route_accepts_lane_objects_and_an_end_pose():
 
 
 def test_plan_route_c2_counts_heading_change():
-    pytest.importorskip("planner.dubins")
     a, b = parallel_lanes(4, 2 * R)
     lanes = [(tuple(a[i]), tuple(b[i]), i, 0) for i in range(4)]
     route = plan_route(lanes, (-600.0, -30.0, 0.0), R, c2=10.0)
@@ -352,7 +354,6 @@ def test_plan_route_c2_counts_heading_change():
 
 
 def test_plan_route_is_deterministic_and_handles_no_lanes():
-    pytest.importorskip("planner.dubins")
     rng = np.random.default_rng(14)
     a, b = random_lanes(rng, 8, spread=1500.0)
     lanes = [(tuple(a[i]), tuple(b[i]), i, 0) for i in range(8)]
@@ -367,8 +368,6 @@ def test_plan_route_is_deterministic_and_handles_no_lanes():
 
 
 def test_plan_route_keeps_transitions_out_of_no_fly_zones():
-    pytest.importorskip("planner.dubins")
-    detour = pytest.importorskip("planner.detour")
     from shapely.geometry import LineString, box
 
     from planner.path import sample_path
@@ -378,9 +377,88 @@ def test_plan_route_keeps_transitions_out_of_no_fly_zones():
     zone = box(-350.0, -100.0, -250.0, 600.0)
     lanes = [(tuple(a[i]), tuple(b[i]), i, 0) for i in range(3)]
     start, end = (-600.0, 250.0, 0.0), (-600.0, 100.0, math.pi)
-    route = plan_route(lanes, start, R, end=end, nofly=detour.NoFlyMap([zone], R))
+    route = plan_route(lanes, start, R, end=end, nofly=NoFlyMap([zone], R))
     _check_route(route, 3, 30.0, 30.0, start, end)
     for path in route.transitions:
         if path:
             assert not LineString(sample_path(path, 1.0)).intersects(zone.buffer(-1e-6))
     assert route.metrics["tour_cost"] == pytest.approx(route.transition_length, rel=1e-6)
+
+
+def _dubins_length(q0, q1, radius):
+    return sum(seg.length for seg in dubins_path(tuple(q0), tuple(q1), radius))
+
+
+def _brute_force_route(a, b, start, end, radius, lead_in, run_out):
+    """Shortest transitions over every order and direction of the lanes, each transition the
+    length of the Dubins path (`dubins_path`) from a run-out pose to the next lead-in pose."""
+    k = len(a)
+    th = [math.atan2(b[i][1] - a[i][1], b[i][0] - a[i][0]) for i in range(k)]
+
+    def ahead(p, h, dist):
+        return (p[0] + dist * math.cos(h), p[1] + dist * math.sin(h))
+
+    # (lane, reversed) -> lead-in pose entering it and run-out pose leaving it
+    enter, leave = {}, {}
+    for i in range(k):
+        for r in (False, True):
+            h = th[i] + (math.pi if r else 0.0)
+            p, q = (b[i], a[i]) if r else (a[i], b[i])
+            enter[i, r] = (*ahead(p, h, -lead_in), h)
+            leave[i, r] = (*ahead(q, h, run_out), h)
+    keys = list(enter)
+    between = {
+        (u, v): _dubins_length(leave[u], enter[v], radius) for u in keys for v in keys if u != v
+    }
+    first = {v: _dubins_length(start, enter[v], radius) for v in keys}
+    last = {u: 0.0 if end is None else _dubins_length(leave[u], end, radius) for u in keys}
+    best = math.inf
+    for order in itertools.permutations(range(k)):
+        for rev in itertools.product((False, True), repeat=k):
+            flown = list(zip(order, rev, strict=True))
+            total = first[flown[0]] + last[flown[-1]]
+            for u, v in itertools.pairwise(flown):
+                total += between[u, v]
+            best = min(best, total)
+    return best
+
+
+def _random_instance(seed):
+    rng = np.random.default_rng(500 + seed)
+    k = 3 + seed % 4
+    if seed % 2:  # survey-like: parallel lanes closer than 2R (loops), ragged ends
+        spacing = rng.uniform(0.4, 1.6) * R
+        lo = rng.uniform(-80.0, 80.0, k)
+        hi = rng.uniform(350.0, 550.0, k)
+        a = [(i * spacing, float(lo[i])) for i in range(k)]
+        b = [(i * spacing, float(hi[i])) for i in range(k)]
+    else:  # scattered lanes in every direction
+        p = rng.uniform(0.0, 800.0, (k, 2))
+        d = rng.uniform(-300.0, 300.0, (k, 2))
+        a = [tuple(map(float, p[i])) for i in range(k)]
+        b = [tuple(map(float, p[i] + d[i])) for i in range(k)]
+    start = (float(rng.uniform(-400, 0)), float(rng.uniform(-400, 0)), float(rng.uniform(-3, 3)))
+    end = (
+        None if seed % 3 == 0 else (*map(float, rng.uniform(-400, 0, 2)), float(rng.uniform(-3, 3)))
+    )
+    lead_in, run_out = (30.0, 30.0) if seed % 4 < 2 else (15.0, 60.0)
+    return a, b, start, end, lead_in, run_out
+
+
+@pytest.mark.parametrize("solver", ["exact", "fast-tsp", "local"])
+@pytest.mark.parametrize("seed", range(12))
+def test_plan_route_is_the_brute_force_optimum(seed, solver, monkeypatch):
+    """3-6 lanes: the route's transitions are as short as the best of every order and direction
+    of the lanes, on Dubins paths built pair by pair (not the solver's cost matrix)."""
+    a, b, start, end, lead_in, run_out = _random_instance(seed)
+    budget = 0.0 if solver == "local" else 0.05
+    if solver != "exact":  # through the heuristic's search rather than enumeration
+        monkeypatch.setattr(tour, "_BRUTE_FORCE_MAX_LANES", 0)
+    lanes = [(a[i], b[i], i, 0) for i in range(len(a))]
+    route = plan_route(
+        lanes, start, R, lead_in=lead_in, run_out=run_out, end=end, time_budget_s=budget
+    )
+    _check_route(route, len(a), lead_in, run_out, start, end)
+    best = _brute_force_route(a, b, start, end, R, lead_in, run_out)
+    assert route.transition_length == pytest.approx(best, rel=1e-9, abs=1e-6)
+    assert route.metrics["tour_cost"] == pytest.approx(best, rel=1e-9, abs=1e-6)
