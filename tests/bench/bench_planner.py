@@ -1,7 +1,14 @@
 """Planner benchmark: ours (min-turn) against the single-direction baseline on every bench field.
 
     .venv/bin/python tests/bench/bench_planner.py [FIELDS_DIR] [--json OUT.json] [--convex-only]
-                                                  [--speed]
+                                                  [--speed] [--check [--write-reference]]
+
+--check (run by `make test`): the short regression set. CHECK_FIELDS are planned with min-turn
+and held to the figures in reference.json beside this file: exit status 1, with one line per
+field, where the coverage is below 99.5 %, the transects more than the reference's or the path
+more than 0.5 % longer. Runtimes are printed against the reference's, never judged (a shared
+machine's timing drifts). --write-reference rewrites reference.json from this run (after a
+change that makes the plans better, or changes the bench fields).
 
 Prints per field: transects (lanes as flown), path length, coverage, MSA, runtime, for both
 strategies, the ratio ours / baseline, and for AC300 / VM25 fields our MSA against Agarwal &
@@ -257,6 +264,104 @@ def run_job(name: str, fields: list[Polygon], nofly: tuple | list, props: dict) 
     return row
 
 
+# --check: a few fields of every kind (holes, a no-fly zone, a spiral, a comb, AC300, VM25),
+# about 10 s in all; the figures they must keep are in REFERENCE
+CHECK_FIELDS = (
+    "thesis-spiral",
+    "thesis-comb-holes",
+    "thesis-hexagon-two-holes",
+    "farm-150ha-u-two-holes",
+    "vm25-03",
+    "ac300-ac5-0000",
+)
+REFERENCE = Path(__file__).with_name("reference.json")
+CHECK_COVERAGE = 0.995  # DESIGN.md: >= 99.5 % of the field imaged
+CHECK_LENGTH_TOL = 0.005  # path length at most 0.5 % over the reference
+
+
+def min_turn_figures(path: Path) -> dict:
+    """The min-turn plan of one bench field (as in the table): transects, path, coverage."""
+    job = load([path])
+    props = job.field_properties[0]
+    minx, miny = job.fields[0].bounds[:2]
+    opts = PlanOptions(props["lane_spacing_m"], props["turn_radius_m"])
+    t0 = time.perf_counter()
+    _, route = plan_coverage(
+        list(job.fields), (minx - 100.0, miny - 100.0, 0.0), opts, nofly=job.nofly
+    )
+    return {
+        "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+        "transects": len(route.transects),
+        "length_m": round(route.total_length, 1),
+        "coverage": round(route.metrics["coverage_fraction"], 5),
+        "runtime_s": round(time.perf_counter() - t0, 3),
+    }
+
+
+def regressions(name: str, got: dict, ref: dict | None) -> list[str]:
+    """What makes this field's plan worse than its reference (empty: none)."""
+    if ref is None:
+        return ["no reference figures (run --check --write-reference)"]
+    if got["sha256"] != ref["sha256"]:
+        return ["the field file differs from the one the reference was made on"]
+    bad = []
+    if got["coverage"] < CHECK_COVERAGE:
+        bad.append(f"coverage {100 * got['coverage']:.2f} % < {100 * CHECK_COVERAGE:g} %")
+    if got["transects"] > ref["transects"]:
+        bad.append(f"{got['transects']} transects > reference {ref['transects']}")
+    if got["length_m"] > ref["length_m"] * (1.0 + CHECK_LENGTH_TOL):
+        over = 100.0 * (got["length_m"] / ref["length_m"] - 1.0)
+        bad.append(
+            f"path {got['length_m'] / 1000:.3f} km, {over:.2f} % over reference "
+            f"{ref['length_m'] / 1000:.3f} km (> {100 * CHECK_LENGTH_TOL:g} %)"
+        )
+    return bad
+
+
+def check(folder: Path, write: bool) -> int:
+    """Plan CHECK_FIELDS and hold them to REFERENCE; 1 if any regressed."""
+    t0 = time.perf_counter()
+    missing = [n for n in CHECK_FIELDS if not (folder / f"{n}.geojson").is_file()]
+    if missing:
+        print(f"bench check: error: {', '.join(missing)} not found in {folder}", file=sys.stderr)
+        return 1
+    reference = json.loads(REFERENCE.read_text()) if REFERENCE.exists() and not write else {}
+    print(
+        f"bench check: {len(CHECK_FIELDS)} fields (min-turn) against {REFERENCE.relative_to(ROOT)}"
+    )
+    print(
+        f"  {'field':26} {'transects':>9} {'ref':>4} {'path km':>8} {'ref':>8} {'coverage':>8} "
+        f"{'t s':>6} {'t/ref':>6}"
+    )
+    rows, failures = {}, []
+    for name in CHECK_FIELDS:
+        got = min_turn_figures(folder / f"{name}.geojson")
+        rows[name] = got
+        ref = reference.get(name)
+        if write:
+            ref = got
+        r = ref or {}
+        ratio = got["runtime_s"] / r["runtime_s"] if r.get("runtime_s") else float("nan")
+        print(
+            f"  {name:26} {got['transects']:9d} {r.get('transects', 0):4d} "
+            f"{got['length_m'] / 1000:8.3f} {r.get('length_m', 0.0) / 1000:8.3f} "
+            f"{got['coverage']:8.4f} {got['runtime_s']:6.2f} {ratio:6.2f}"
+        )
+        failures += [
+            f"bench check: {name}: {'; '.join(b)}" for b in [regressions(name, got, ref)] if b
+        ]
+    if write:
+        REFERENCE.write_text(json.dumps(rows, indent=1) + "\n")
+        print(f"bench check: reference written to {REFERENCE.relative_to(ROOT)}")
+    for line in failures:
+        print(line)
+    print(
+        f"bench check: {len(CHECK_FIELDS)} fields, {len(failures)} regressed "
+        f"({time.perf_counter() - t0:.1f} s; runtimes are printed, not judged)"
+    )
+    return 1 if failures else 0
+
+
 def synthetic_fields() -> list[tuple[str, Polygon, float, float]]:
     """Deterministic convex fields (name, polygon, spacing d, radius R), 20-300 ha.
 
@@ -336,8 +441,18 @@ def main() -> int:
         "--convex-only", action="store_true", help="only the convex fields (issue #3's bar)"
     )
     ap.add_argument("--speed", action="store_true", help="only the speed bar (issue #3)")
+    ap.add_argument(
+        "--check",
+        action="store_true",
+        help="only the short regression set against reference.json; exit 1 on a regression",
+    )
+    ap.add_argument(
+        "--write-reference", action="store_true", help="with --check: rewrite reference.json"
+    )
     args = ap.parse_args()
     folder = Path(args.fields)
+    if args.check or args.write_reference:
+        return check(folder, args.write_reference)
     if args.speed:
         print_speed_bar(sorted(folder.glob("*.geojson")))
         return 0
