@@ -31,6 +31,7 @@ test: setup
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy geo planner
 	$(BIN)/python -m pytest
+	$(BIN)/python tests/bench/bench_planner.py --check
 
 # The property tests on new random fields (`make test` draws the same ones every run), a few
 # rounds; a failure prints the example to add to the test's @example list.
