@@ -177,6 +177,7 @@ def plan_job(
         options.turn_radius,
         nofly=job.nofly,
         switch=settings.switch_distance_m,
+        trigger=settings.trigger_distance_m,
     )
     plan = JobPlan(
         job,
@@ -371,7 +372,11 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
         "coverage_fraction": round(plan.check["coverage_fraction"], 5),
         **{
             k: round(plan.check[k], 5)
-            for k in ("nofly_field_fraction", "coverage_outside_nofly_fraction")
+            for k in (
+                "nofly_field_fraction",
+                "coverage_outside_nofly_fraction",
+                "predicted_imaged_fraction",
+            )
             if k in plan.check
         },
         "hole_imaging_m": round(plan.check["hole_imaging_m"], 2),

@@ -16,6 +16,14 @@ COVERAGE_MIN = 0.995
 """Imaging legs widened by half the lane spacing cover at least this fraction of the field
 (outside the no-fly zones over it, where there are some)."""
 
+TRACKING_ERROR_M = 0.24
+"""What PX4's tracking error takes off each side of an imaged strip, on average (m): the plan's
+predicted as-flown figure (`predicted_imaged_fraction`) narrows every strip by this much on
+both sides. Calibrated on one PX4 v1.16 SITL flight (farm-u-pond, calm, 36 transects: the
+photos imaged 99.21 % with strips one spacing wide where the file's geometry gives 99.91 %);
+cross-track error there is 0.85 m RMS, 2.7 m max, a slow wander of +-1-2.6 m along every leg,
+so adjacent strips that only touch open thin seams (px4-facts.md)."""
+
 MAX_ITEMS = 500
 """Mission size most PX4 boards are built with (1000 on CubeOrange / Pixhawk 6X/6C, 10000 in
 SITL): a mission of more items is flown in sorties."""
@@ -46,5 +54,6 @@ __all__ = [
     "SWITCH_DISTANCE_M",
     "TAKEOFF_CLIMB_DEG",
     "TAKEOFF_PITCH_DEG",
+    "TRACKING_ERROR_M",
     "TURN_STEP_DEG",
 ]

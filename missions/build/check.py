@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 import shapely
 from shapely import LineString, Polygon
+from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
 
 from geo.frame import LocalFrame
@@ -31,6 +32,8 @@ def check_missions(
     *,
     nofly: Sequence[Polygon] = (),
     switch: float = rules.SWITCH_DISTANCE_M,
+    trigger: float | None = None,
+    tracking: float = rules.TRACKING_ERROR_M,
 ) -> dict:
     """Coverage, imaging over holes, no-fly intrusion, fillets and landing of every mission.
 
@@ -38,17 +41,21 @@ def check_missions(
     (`nofly_field_fraction`) and the coverage of the rest (`coverage_outside_nofly_fraction`).
 
     The camera is modelled as PX4 executes it: items after waypoint k take effect `switch`
-    metres before k (the per-leg model of DESIGN.md).
+    metres before k (the per-leg model of DESIGN.md). With the camera's `trigger` distance the
+    report adds `predicted_imaged_fraction` (`predicted_imaged`): what the photos of the flight
+    will image, of the field outside any no-fly zones.
     """
     area = unary_union(list(fields))
     holes = unary_union([Polygon(r) for f in fields for r in f.interiors])
     zones = unary_union(list(nofly)) if nofly else None
-    footprints, per = [], []
+    footprints, per, flown = [], [], []
     hole_m = nofly_m = 0.0
     for items in missions:
         pts, camera = mission_polyline(items, frame)
         spans = imaging_spans(pts, camera, switch, cascade=False)
         lines = [LineString(span_polyline(pts, s0, s1)) for s0, s1 in spans]
+        if trigger is not None:
+            flown.extend(photo_strip(ln, spacing, trigger, tracking) for ln in lines)
         footprints.extend(ln.buffer(spacing / 2, cap_style="flat") for ln in lines)
         if not holes.is_empty:
             hole_m += sum(ln.intersection(holes).length for ln in lines)
@@ -79,6 +86,8 @@ def check_missions(
     }
     # ground under a no-fly zone cannot be imaged from lanes that never enter it
     outside = area.difference(zones) if zones is not None else area
+    if trigger is not None:
+        out["predicted_imaged_fraction"] = predicted_imaged(flown, outside)
     if outside.area < area.area - 1e-6 * area.area:
         out["nofly_field_fraction"] = 1.0 - outside.area / area.area
         out["coverage_outside_nofly_fraction"] = (
@@ -87,6 +96,33 @@ def check_missions(
             else 1.0
         )
     return out
+
+
+def photo_strip(
+    line: LineString, spacing: float, trigger: float, tracking: float = rules.TRACKING_ERROR_M
+) -> Polygon:
+    """The ground a camera-on stretch's photos image as PX4 flies it: the stretch lengthened by
+    half the trigger distance at both ends along its end directions (the first photo is taken
+    where the camera comes on, the last where it goes off, and each images half a trigger
+    distance either way), `spacing` wide less `tracking` on each side (flat ends)."""
+    pts = np.asarray(line.coords, dtype=float)
+    pts = pts[np.concatenate(([True], np.hypot(*np.diff(pts, axis=0).T) > LENGTH_EPS))]
+    if len(pts) < 2:
+        return Polygon()
+    d0, d1 = pts[1] - pts[0], pts[-1] - pts[-2]
+    d0, d1 = d0 / np.hypot(*d0), d1 / np.hypot(*d1)
+    ext = trigger / 2.0
+    longer = LineString(np.vstack((pts[0] - ext * d0, pts[1:-1], pts[-1] + ext * d1)))
+    return longer.buffer(max(spacing / 2.0 - tracking, LENGTH_EPS), cap_style="flat")
+
+
+def predicted_imaged(strips: Sequence[Polygon], area: BaseGeometry) -> float:
+    """The part of `area` (0..1) the photo strips (`photo_strip`) image: the plan's prediction
+    of a flight's `imaged_fraction` (strips one spacing wide)."""
+    if area.area <= 0.0:
+        return 1.0
+    imaged = shapely.union_all(list(strips), grid_size=LENGTH_EPS) if strips else Polygon()
+    return float(shapely.intersection(imaged, area, grid_size=LENGTH_EPS).area / area.area)
 
 
 class CheckFailed(RuntimeError):

@@ -473,8 +473,13 @@ def _print_summary(info: dict, out: str) -> None:
     print(
         f"{info['strategy']}: {info['cells']} cells, lane spacing {info['lane_spacing_m']:g} m, "
         f"turn radius {info['turn_radius_m']:g} m, "
-        f"coverage {100 * info['coverage_fraction']:.2f} %, "
-        f"planned in {info['runtime_s']:.2f} s"
+        f"coverage {100 * info['coverage_fraction']:.2f} %"
+        + (
+            f" ({100 * info['predicted_imaged_fraction']:.2f} % predicted as flown), "
+            if "predicted_imaged_fraction" in info
+            else ", "
+        )
+        + f"planned in {info['runtime_s']:.2f} s"
     )
     for v in info["vehicles"]:
         if v.get("unreachable_lanes"):
@@ -648,7 +653,8 @@ def _print_flown(report: dict, where: str) -> None:
     print(
         f"imaged {_pct(report['imaged_fraction'])} of the field by the photos "
         f"({_pct(report['imaged_fraction_tolerant'])} with strips 1.1 x the spacing), "
-        f"plan's own figure {_pct(report.get('planned_coverage_fraction'))}; "
+        f"plan's own figure {_pct(report.get('planned_coverage_fraction'))}, predicted as "
+        f"flown {_pct(report.get('predicted_imaged_fraction'))}; "
         f"{gaps.get('count', 0)} gaps, {gaps.get('area_m2', 0.0):.0f} m2"
     )
     print(f"written to {where}: flown.json, flown.geojson")

@@ -18,6 +18,8 @@ The report (flown.json), for the team and per vehicle (`vehicles`, each with its
 - `flight_time_s` (takeoff to touchdown, summed over a vehicle's sorties; the team's: its
   longest vehicle) and `planned_flight_time_s` (summary.json); `distance_m` (track length,
   takeoff to touchdown); `photos` and `planned_photos`;
+- `planned_coverage_fraction` and `predicted_imaged_fraction`: the plan's own figures
+  (summary.json): the file's geometry, and its prediction of `imaged_fraction`;
 - `armed`, `landed` (every sortie), `error` (what went wrong, with PX4's reason);
 - the team's `gaps` and `gaps_tolerant`: the field left unimaged (count, area, largest), drawn
   in flown.geojson with role "gap".
@@ -209,6 +211,8 @@ def _report(
         "trigger_distance_m": round(plan.trigger_m, 3),
         "area_m2": round(plan.area.area, 1),
         "planned_coverage_fraction": plan.planned_coverage,
+        # the plan's prediction of `imaged_fraction` (PX4's tracking error and the photos' reach)
+        "predicted_imaged_fraction": plan.summary.get("predicted_imaged_fraction"),
         # photos, strips one lane spacing wide (the project's measure of a flight)
         "imaged_fraction": round(measure.imaged_fraction(imaged, plan.area), 6),
         "imaged_fraction_tolerant": round(measure.imaged_fraction(imaged_tol, plan.area), 6),
