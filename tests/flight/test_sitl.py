@@ -41,6 +41,23 @@ def test_a_short_flight_in_wind_images_the_field(small_flight: tuple[Path, dict]
     assert (out / "logs" / "vehicle-1.ulg").is_file()
 
 
+def test_the_plans_predicted_figure_is_what_the_flight_images(
+    small_flight: tuple[Path, dict],
+) -> None:
+    # the plan's own prediction of the photos' figure (strips one spacing wide: PX4's tracking
+    # error opens thin seams where adjacent strips only touch) holds within 0.3 %; the file's
+    # geometry (coverage_fraction) claims 100 %
+    out, report = small_flight
+    summary = json.loads((out / "summary.json").read_text())
+    predicted = summary["predicted_imaged_fraction"]
+    assert report["predicted_imaged_fraction"] == predicted
+    assert predicted < summary["coverage_fraction"]
+    assert report["imaged_fraction"] == pytest.approx(predicted, abs=0.003)
+    # in 5 m/s of wind 3.4 m was flown (calm: 2.0 m here, 2.7 m over farm-u-pond: PX4 wanders
+    # +-1-2.6 m along every leg, lead-in or not; px4-facts.md)
+    assert report["xte_max_m"] <= 4.5
+
+
 def test_flown_on_the_flights_log_agrees_with_simulate(small_flight: tuple[Path, dict]) -> None:
     out, report = small_flight
     again = flown([out / "logs" / "vehicle-1.ulg"], out, write=False)
