@@ -19,10 +19,15 @@ COVERAGE_MIN = 0.995
 TRACKING_ERROR_M = 0.24
 """What PX4's tracking error takes off each side of an imaged strip, on average (m): the plan's
 predicted as-flown figure (`predicted_imaged_fraction`) narrows every strip by this much on
-both sides. Calibrated on one PX4 v1.16 SITL flight (farm-u-pond, calm, 36 transects: the
-photos imaged 99.21 % with strips one spacing wide where the file's geometry gives 99.91 %);
-cross-track error there is 0.85 m RMS, 2.7 m max, a slow wander of +-1-2.6 m along every leg,
-so adjacent strips that only touch open thin seams (px4-facts.md)."""
+both sides. PX4 v1.16 (SITL) wanders +-1-2.9 m across every imaging leg, 0.85 m RMS in calm
+air, so adjacent strips that only touch open thin seams (80-85 % of what a flight loses with
+strips one spacing wide; the field's edges along the lanes most of the rest). Fitted on one
+flight (farm-u-pond, spacing 50 m, calm: photos 99.21 %, geometry 99.91 %); off the photos'
+figure by at most 0.16 % on 13 others (the farm again, in 5 m/s from N, E, S, W, at 48 m
+spacing, with other turns and lead-ins: 99.08-99.29 %; the 8.8 ha test field, five flights),
+by 0.18 and 0.31 % on a team of two there.
+A steady crosswind shifts every leg 1-1.5 m downwind, which it does not model (0.33 % off on
+the test field in 5 m/s from N): planning for wind is another matter."""
 
 MAX_ITEMS = 500
 """Mission size most PX4 boards are built with (1000 on CubeOrange / Pixhawk 6X/6C, 10000 in
