@@ -3,11 +3,15 @@ half a trigger distance, narrowed by PX4's tracking error on each side."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 from shapely.geometry import LineString, box
 
 from missions import rules
 from missions.build.check import photo_strip, predicted_imaged
+from missions.cli.main import main as swathwing
 
 
 def test_a_photo_strip_reaches_half_a_trigger_distance_past_both_ends() -> None:
@@ -37,3 +41,15 @@ def test_adjacent_strips_that_touch_leave_a_seam_twice_the_tracking_error() -> N
     assert got == pytest.approx(1.0 - 4 * e * 100.0 / 100.0**2)
     assert predicted_imaged([], box(0, 0, 1, 1)) == 0.0
     assert predicted_imaged(strips, box(0, 0, 0, 0)) == 1.0
+
+
+def test_plan_reports_the_prediction_below_the_geometry(tmp_path, capsys) -> None:  # noqa: ANN001
+    field = Path(__file__).resolve().parents[1] / "data" / "flight-small" / "field.geojson"
+    out = tmp_path / "out"
+    args = [str(field), "-o", str(out), "--no-preview", "--spacing", "50", "--turn-radius", "45"]
+    assert swathwing(["plan", *args]) == 0
+    info = json.loads((out / "summary.json").read_text())
+    # the test field flown in SITL: 99.62-99.91 % over five flights (README)
+    assert info["coverage_fraction"] == 1.0
+    assert info["predicted_imaged_fraction"] == pytest.approx(0.99784, abs=1e-5)
+    assert "(99.78 % predicted as flown)" in capsys.readouterr().out
