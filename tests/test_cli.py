@@ -235,7 +235,7 @@ def test_plan_progress_line_only_on_a_terminal_and_not_with_quiet(tmp_path, caps
 
 
 def test_progress_shows_every_step_however_quick(capsys):
-    from missions.cli.main import _Bars
+    from missions.cli.common import _Bars
 
     bars = _Bars(["planning"], True)
     bars("planning", "decomposition", 0, 6)
