@@ -149,8 +149,20 @@ def plan_geojson(
     north). `cell_vehicles`, if given, holds each cell's vehicle id (the cell's ``vehicle``).
     """
     feats = _plan_features(frame, cells, lanes, vehicles, nofly, field, launches, cell_vehicles)
+    return _collection(feats)
+
+
+def feature_collection(
+    frame: LocalFrame, feats: Sequence[tuple[Mapping[str, Any], BaseGeometry]]
+) -> dict[str, Any]:
+    """A GeoJSON FeatureCollection of (properties, local geometry) pairs, in lon/lat as
+    `plan_geojson` writes them (cut at the antimeridian, RFC 7946 ring order, about 1 mm)."""
+    return _collection([(props, _to_lonlat(frame, geom)) for props, geom in feats])
+
+
+def _collection(feats: Sequence[tuple[Mapping[str, Any], BaseGeometry]]) -> dict[str, Any]:
     features = [
-        {"type": "Feature", "properties": props, "geometry": _geometry_json(geom)}
+        {"type": "Feature", "properties": dict(props), "geometry": _geometry_json(geom)}
         for props, geom in feats
     ]
     return {"type": "FeatureCollection", "features": features}

@@ -39,11 +39,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import shapely
-from shapely.geometry import LineString, MultiLineString, MultiPoint, Polygon, mapping
+from shapely.geometry import LineString, MultiLineString, MultiPoint, Polygon
 from shapely.geometry.base import BaseGeometry
 
 from missions.files.atomic import OutputDir
+from missions.files.drawing import feature_collection
 from missions.flight import measure
 from missions.flight.errors import FlightError
 from missions.flight.plandir import PlanDir, Sortie, Vehicle, read_plan_dir
@@ -257,15 +257,6 @@ def _report(
     return report, feats, gaps_tol
 
 
-def _geojson(plan: PlanDir, feats: list[tuple[dict, BaseGeometry]]) -> dict:
-    out = []
-    for props, geom in feats:
-        g = plan.frame.geometry_to_geo(geom)
-        g = shapely.transform(g, lambda c: np.round(c, 8))  # about 1 mm
-        out.append({"type": "Feature", "properties": props, "geometry": mapping(g)})
-    return {"type": "FeatureCollection", "features": out}
-
-
 def _write(out_dir: Path, report: dict, doc: dict, logs: Mapping[str, Path] | None = None) -> None:
     with OutputDir(out_dir) as stage:
         for name, src in (logs or {}).items():
@@ -373,7 +364,11 @@ def flown(
 
         report["refly"] = write_refly(plan, gaps, Path(refly_dir))
     if write:
-        _write(Path(out_dir) if out_dir is not None else plan.path, report, _geojson(plan, feats))
+        _write(
+            Path(out_dir) if out_dir is not None else plan.path,
+            report,
+            feature_collection(plan.frame, feats),
+        )
     return report
 
 
@@ -515,5 +510,10 @@ def simulate(
                 for s in v["sorties"]:
                     name = s["plan"].removesuffix(".plan") + ".ulg"
                     s["log"] = f"logs/{name}" if name in copies else None
-        _write(Path(out_dir), report, _geojson(plan, feats), copies if keep_logs else {})
+        _write(
+            Path(out_dir),
+            report,
+            feature_collection(plan.frame, feats),
+            copies if keep_logs else {},
+        )
     return report

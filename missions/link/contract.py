@@ -208,6 +208,13 @@ def from_wire(w: WireItem) -> MissionItem:
     )
 
 
+def wire_item(item: object, mission_type: int | None = None) -> WireItem:
+    """The WireItem of anything with MISSION_ITEM_INT's field names (a pymavlink message, a
+    MAVSDK mission item); `mission_type` where the source carries none or another."""
+    w = WireItem(*(getattr(item, f) for f in WireItem._fields))
+    return w if mission_type is None else w._replace(mission_type=mission_type)
+
+
 def command_name(command: int) -> str:
     """MAV_CMD_NAV_TAKEOFF -> "NAV_TAKEOFF" (the number for a command MAVLink does not name)."""
     entry = mavlink2.enums["MAV_CMD"].get(command)

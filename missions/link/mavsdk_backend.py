@@ -34,6 +34,7 @@ from missions.link.contract import (
     UploadResult,
     WireItem,
     per_vehicle,
+    wire_item,
 )
 from missions.link.mavsdk_log import quiet_mavsdk
 from missions.link.readback import compare
@@ -104,24 +105,6 @@ def _raw(w: WireItem) -> RawItem:
         y=w.y,
         z=w.z,
         mission_type=w.mission_type,
-    )
-
-
-def _wire(it: Any, mission_type: int) -> WireItem:
-    return WireItem(
-        seq=it.seq,
-        frame=it.frame,
-        command=it.command,
-        current=it.current,
-        autocontinue=it.autocontinue,
-        param1=it.param1,
-        param2=it.param2,
-        param3=it.param3,
-        param4=it.param4,
-        x=it.x,
-        y=it.y,
-        z=it.z,
-        mission_type=mission_type,
     )
 
 
@@ -222,8 +205,8 @@ def _upload(raw: MissionRaw, wire: Sequence[WireItem], report: Any, offset: int)
 
 def _download(raw: MissionRaw, mission_type: int) -> list[WireItem]:
     if mission_type == MISSION_TYPE_FENCE:
-        return [_wire(it, mission_type) for it in raw.download_geofence()]
-    return [_wire(it, mission_type) for it in raw.download_mission()]
+        return [wire_item(it, mission_type) for it in raw.download_geofence()]
+    return [wire_item(it, mission_type) for it in raw.download_mission()]
 
 
 def _retrying(what: Callable[[], T], budget_s: float) -> T:

@@ -38,7 +38,7 @@ from mavsdk.plugins.mission_raw_server import (
 from pymavlink.dialects.v20 import common as mavlink2
 
 from missions.errors import MissionError
-from missions.link.contract import WireItem
+from missions.link.contract import wire_item
 from missions.link.mavsdk_log import quiet_mavsdk
 from missions.link.readback import px4_stored
 
@@ -111,8 +111,7 @@ class _Px4Storage:
             if m.get_type() != "MISSION_ITEM_INT":
                 out.append(bytes(m.get_msgbuf()))
                 continue
-            w = WireItem(*(getattr(m, f) for f in WireItem._fields))
-            k = px4_stored(w)
+            k = px4_stored(wire_item(m))
             enc = mavlink2.MAVLink(
                 None, srcSystem=m.get_srcSystem(), srcComponent=m.get_srcComponent()
             )
