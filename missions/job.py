@@ -23,6 +23,8 @@ from missions.files.drawing import plan_geojson, plan_kml
 from missions.files.mission import write_plan, write_waypoints
 from missions.item import NAV_LAND, MissionItem
 from missions.preview import render_png
+from missions.terrain import Profile, Terrain
+from missions.terrain.imaging import terrain_profile
 from planner.coverage import union_cells
 from planner.path import Pose
 from planner.plan import Coverage, PlanOptions, plan_coverage
@@ -42,6 +44,7 @@ class VehiclePlan:
     route: Route
     sorties: tuple[tuple[MissionItem, ...], ...]
     altitude_m: float  # survey altitude (a team's vehicles may be stacked)
+    profiles: tuple[Profile, ...] = ()  # with terrain: each sortie's altitude profile
 
     def files(self, suffix: str) -> list[str]:
         """File names of this vehicle's missions with this suffix."""
@@ -138,6 +141,8 @@ def plan_job(
             "give one for all of them or one per vehicle"
         )
     resolved = resolve_launches(job, launches, vehicles)
+    if settings.terrain is not None:
+        settings = replace(settings, terrain=_bind_terrain(settings.terrain, job, resolved))
     stacked = [settings.raised(k * altitude_step_m) for k in range(vehicles)]
     if landings:
         stacked = [
@@ -163,11 +168,16 @@ def plan_job(
     plans = []
     for k, ((launch, source), route, s) in enumerate(zip(resolved, routes, stacked, strict=True)):
         report("missions", k, len(routes))
+        profiles: list[Profile] = []
         try:
-            sorties = build_sorties(route, job.frame, s, launch, nofly=list(job.nofly) or None)
+            sorties = build_sorties(
+                route, job.frame, s, launch, nofly=list(job.nofly) or None, profiles=profiles
+            )
         except MissionError as e:
             raise MissionError(f"vehicle {k + 1}: {e}") from None
-        plans.append(VehiclePlan(k + 1, launch, source, route, tuple(sorties), s.altitude_m))
+        plans.append(
+            VehiclePlan(k + 1, launch, source, route, tuple(sorties), s.altitude_m, tuple(profiles))
+        )
     report("checks", 0, 1)
     check = check_missions(
         [s for v in plans for s in v.sorties],
@@ -178,6 +188,8 @@ def plan_job(
         nofly=job.nofly,
         switch=settings.switch_distance_m,
         trigger=settings.trigger_distance_m,
+        ground=None if settings.terrain is None else settings.terrain.ground,
+        spacing_height=None if settings.terrain is None else floor_height(settings),
     )
     plan = JobPlan(
         job,
@@ -191,6 +203,31 @@ def plan_job(
         team,
     )
     return plan
+
+
+def _bind_terrain(terrain: Terrain, job: LocalJob, launches: Sequence[tuple[Pose, str]]) -> Terrain:
+    """The terrain bound to the job's frame, with the DEM read once over the field, the launch
+    points and what the turns, takeoffs and landings around them need."""
+    bound = terrain.on(job.frame)
+    assert bound.ground is not None
+    field = unary_union([*job.fields, *job.nofly])
+    # turns, lead-ins, takeoff climbs and landing patterns reach about this far out (further
+    # points are read when first needed)
+    margin = 600.0
+    minx, miny, maxx, maxy = field.bounds
+    xs = [minx, maxx, *(p[0] for p, _ in launches)]
+    ys = [miny, maxy, *(p[1] for p, _ in launches)]
+    x0, x1, y0, y1 = min(xs) - margin, max(xs) + margin, min(ys) - margin, max(ys) + margin
+    gx, gy = np.meshgrid(np.linspace(x0, x1, 9), np.linspace(y0, y1, 9))
+    bound.ground.prefetch(gx.ravel(), gy.ravel())
+    return bound
+
+
+def floor_height(settings: MissionSettings) -> float:
+    """With terrain, the lowest height above the ground the band lets the survey fly at: what
+    the lane spacing and trigger distance are for (`missions.settings`)."""
+    assert settings.terrain is not None
+    return settings.altitude_m - settings.terrain.tolerance_m
 
 
 def _field_team(
@@ -358,7 +395,7 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
             # vehicle k flies this much higher than vehicle k - 1 (0: all at one altitude)
             "altitude_step_m": round(plan.team["altitude_step_m"], 2),
         }
-    return {
+    out = {
         "field": ", ".join(plan.job.field_names),
         "strategy": opts.strategy,
         "lane_spacing_m": round(opts.spacing, 3),
@@ -386,6 +423,48 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
         "settings": used or {},
         "vehicles": vehicles,
     }
+    if settings.terrain is not None:
+        _terrain_summary(plan, out, used or {})
+    return out
+
+
+def _terrain_summary(plan: JobPlan, info: dict, used: dict) -> None:
+    """summary.json's terrain figures: the DEM and datum, the band, what it cost in items, the
+    height above the ground and GSD along imaging legs, the worst height error and gradients."""
+    settings = plan.settings
+    terrain = settings.terrain
+    assert terrain is not None and terrain.ground is not None
+    climb, sink = terrain.gradients(settings.airspeed_ms)
+    lo, hi = plan.check.get("imaging_height_m", (settings.altitude_m, settings.altitude_m))
+    t: dict = {
+        "dem": terrain.dem.path,
+        "vertical_datum": terrain.dem.datum,
+        "altitude_frame": "AMSL (MAV_FRAME_GLOBAL): ground height from the DEM + height above it",
+        "resolution_m": round(terrain.dem.resolution_m, 3),
+        "step_m": round(terrain.step_m, 3),
+        "height_above_ground_m": round(settings.altitude_m, 2),
+        "tolerance_m": round(terrain.tolerance_m, 2),
+        "climb_gradient_limit": round(climb, 4),
+        "sink_gradient_limit": round(sink, 4),
+        "imaging_height_m": [round(lo, 2), round(hi, 2)],
+    }
+    if "gsd_cm" in used:
+        gsd = used["gsd_cm"]["value"] / settings.altitude_m
+        t["gsd_cm"] = [round(lo * gsd, 3), round(hi * gsd, 3)]
+    profiles = [p for v in plan.vehicles for p in v.profiles]
+    t["items_added"] = sum(len(p.added) for p in profiles)
+    t["worst_height_error_m"] = round(max(p.worst_error_m for p in profiles), 2)
+    t["lowest_below_wanted_m"] = round(min(p.lowest_m for p in profiles), 2)
+    t["max_climb_gradient"] = round(max(p.climb for p in profiles), 4)
+    t["max_sink_gradient"] = round(max(p.sink for p in profiles), 4)
+    info["terrain"] = t
+    g = terrain.ground
+    for v, entry in zip(plan.vehicles, info["vehicles"], strict=True):
+        entry["terrain"] = {
+            "items_added": sum(len(p.added) for p in v.profiles),
+            "worst_height_error_m": round(max(p.worst_error_m for p in v.profiles), 2),
+            "launch_ground_m": round(g.height(v.launch[0], v.launch[1], "the launch point"), 2),
+        }
 
 
 def _per_vehicle(plan: JobPlan) -> list[list[dict]]:
@@ -409,7 +488,14 @@ def write_outputs(
     with OutputDir(out_dir) as stage:
         for v in plan.vehicles:
             home_lon, home_lat = frame.to_geo(np.array([v.launch[0]]), np.array([v.launch[1]]))
-            home = (float(home_lat[0]), float(home_lon[0]), 0.0)
+            terrain = plan.settings.terrain
+            # with terrain the altitudes are AMSL: home at the launch point's ground height
+            home_alt = (
+                0.0
+                if terrain is None or terrain.ground is None
+                else terrain.ground.height(v.launch[0], v.launch[1], "the launch point")
+            )
+            home = (float(home_lat[0]), float(home_lon[0]), home_alt)
             files = zip(v.sorties, v.files(".plan"), v.files(".waypoints"), strict=True)
             for j, (items, pf, wf) in enumerate(files):
                 write_plan(
@@ -463,6 +549,9 @@ def write_outputs(
             (stage / "cells.geojson").write_text(json.dumps(split))
         (stage / "plan.kml").write_text(plan_kml(frame, **kw))
         (stage / "summary.json").write_text(json.dumps(info, indent=1) + "\n")
+        if plan.settings.terrain is not None and plan.settings.terrain.ground is not None:
+            profile = terrain_profile(plan.vehicles, frame, plan.settings.terrain.ground)
+            (stage / "profile.json").write_text(json.dumps(profile) + "\n")
         if preview:
             report("preview", 0, 1)
             render_png(stage)

@@ -46,19 +46,51 @@ LOITER_RADIUS_M = 80.0  # the landing pattern's NAV_LOITER_TO_ALT orbit
 APPROACH_ALTITUDE_M = 30.0  # altitude of that orbit, where the final glide starts
 GLIDE_SLOPE_DEG = 5.0  # final approach; at most PX4's FW_LND_ANG (+0.1) or PX4 refuses
 
+# ----------------------------------------------------------------------------- terrain (--dem)
+
+TERRAIN_TOLERANCE_M = 10.0
+"""With a DEM, the straight line between two waypoints stays within this much of the height
+above the ground it is meant to fly (the band [h - tol, h + tol]); where it would leave it a
+waypoint is added (QGroundControl's terrain following drops points within 10 m too)."""
+
+TERRAIN_STEP_M = 30.0
+"""The ground under every leg is sampled at the DEM's resolution, at least every this many
+metres (QGroundControl samples about every 30 m)."""
+
+CLIMB_RATE_MS = 3.0
+"""Climb rate the altitude profile plans for (PX4's FW_T_CLMB_R_SP default, the rate TECS
+climbs at in missions): a gradient of rate / survey airspeed (0.2 at 15 m/s)."""
+
+SINK_RATE_MS = 2.0
+"""Sink rate the altitude profile plans for (PX4's FW_T_SINK_R_SP default)."""
+
+LANDING_SLOPE_MAX_DEG = 3.0
+"""Steepest ground a landing is planned on, along and across the landing run: PX4 takes the
+NAV_LAND altitude for the ground (without a distance sensor), and SITL touched down about 46 m
+past the land point; at 3 degrees the ground there is 2.4 m off."""
+
+LANDING_RUN_M = 60.0
+"""Length of the landing run past the NAV_LAND point whose ground slope is checked."""
+
 __all__ = [
     "ALTITUDE_M",
     "AIRSPEED_MS",
     "APPROACH_ALTITUDE_M",
     "BANK_DEG",
+    "CLIMB_RATE_MS",
     "COVERAGE_MIN",
     "GLIDE_SLOPE_DEG",
+    "LANDING_RUN_M",
+    "LANDING_SLOPE_MAX_DEG",
     "LEAD_IN_M",
     "LOITER_RADIUS_M",
     "MAX_ITEMS",
+    "SINK_RATE_MS",
     "SWITCH_DISTANCE_M",
     "TAKEOFF_CLIMB_DEG",
     "TAKEOFF_PITCH_DEG",
+    "TERRAIN_STEP_M",
+    "TERRAIN_TOLERANCE_M",
     "TRACKING_ERROR_M",
     "TURN_STEP_DEG",
 ]

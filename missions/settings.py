@@ -9,15 +9,17 @@ and `summary.json` keeps them under `settings`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from missions import rules
 from missions.aircraft.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP
-from missions.aircraft.profile import load_profile
+from missions.aircraft.profile import Vehicle, load_profile
 from missions.aircraft.vehicle import MissionSettings, turn_radius
 from missions.errors import MissionError
+from missions.terrain import Dem, Terrain
 from planner.plan import PlanOptions
 
 
@@ -53,6 +55,8 @@ class Choices:
     glide_slope_deg: float = rules.GLIDE_SLOPE_DEG
     max_items: int = rules.MAX_ITEMS
     photos_in_turns: bool = False
+    dem: str | None = None  # terrain following: a GeoTIFF DEM
+    terrain_tolerance_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -66,9 +70,20 @@ class Resolved:
     used: dict[str, dict[str, Any]]
 
 
-def resolve(c: Choices, field_properties: Mapping[str, Any], drawn_cells: int = 0) -> Resolved:
+def resolve(
+    c: Choices,
+    field_properties: Mapping[str, Any],
+    drawn_cells: int = 0,
+    field_dir: str | Path | None = None,
+) -> Resolved:
     """Resolve the user's choices against the profiles, the (first) field's properties and the
-    defaults; `drawn_cells` is how many team cells the input files draw."""
+    defaults; `drawn_cells` is how many team cells the input files draw, `field_dir` where a
+    field property's relative path (`dem`) starts.
+
+    With a DEM (`--dem`, or the field's `dem` property) the altitudes are heights above the
+    ground, and the lane spacing and trigger distance are those at the lowest height the band
+    allows (altitude - terrain tolerance): a camera's are computed there, and a given spacing is
+    the strip imaged there, so that the footprint never shrinks below it."""
     props = field_properties
     used: dict[str, dict[str, Any]] = {}
 
@@ -131,6 +146,24 @@ def resolve(c: Choices, field_properties: Mapping[str, Any], drawn_cells: int = 
         (cam and cam.altitude_m, cam and csrc),
         (rules.ALTITUDE_M, "default"),
     )
+    terrain = _terrain(c, props, field_dir, veh, vsrc, pick)
+    if terrain is not None:
+        floor = altitude - terrain.tolerance_m
+        if floor <= 0:
+            raise MissionError(
+                f"--terrain-tolerance ({terrain.tolerance_m:g} m) must be below the altitude "
+                f"({altitude:g} m above the ground)"
+            )
+        if cam is not None:
+            assert c.camera is not None
+            used["gsd_cm"] = {"value": cam.gsd_cm, "source": f"camera at {altitude:g} m"}
+            cam = prof.camera(c.camera).plan(
+                altitude_m=floor,
+                gsd_cm=None,
+                front_overlap=DEFAULT_FRONT_OVERLAP if c.front_overlap is None else c.front_overlap,
+                side_overlap=DEFAULT_SIDE_OVERLAP if c.side_overlap is None else c.side_overlap,
+            )
+            csrc = f"{csrc}, at the terrain band's floor {floor:g} m above the ground"
     spacing = pick(
         "lane_spacing_m",
         (c.spacing_m, "--spacing"),
@@ -163,6 +196,7 @@ def resolve(c: Choices, field_properties: Mapping[str, Any], drawn_cells: int = 
         photos_in_turns=c.photos_in_turns,
         max_items=c.max_items,
         endurance_s=None if endurance is None else endurance * 60.0,
+        terrain=terrain,
     )
     options = PlanOptions(
         spacing=float(spacing),
@@ -182,3 +216,37 @@ def resolve(c: Choices, field_properties: Mapping[str, Any], drawn_cells: int = 
             "source": "--altitude-step" if c.altitude_step_m else "default: one altitude",
         }
     return Resolved(options, settings, vehicles, used)
+
+
+def _terrain(
+    c: Choices,
+    props: Mapping[str, Any],
+    field_dir: str | Path | None,
+    veh: Vehicle | None,
+    vsrc: str,
+    pick: Callable[..., Any],
+) -> Terrain | None:
+    """The terrain following settings (None: no DEM given)."""
+    given = props.get("dem")
+    if given is not None and not isinstance(given, str):
+        raise MissionError(f"field property dem must be a file name, got {given!r}")
+    from_field = None if given is None else str(Path(field_dir or ".") / given)
+    path = pick("dem", (c.dem, "--dem"), (from_field, "field property dem"))
+    if path is None:
+        if c.terrain_tolerance_m is not None:
+            raise MissionError("--terrain-tolerance needs a DEM: give --dem FILE")
+        return None
+    tol = pick(
+        "terrain_tolerance_m",
+        (c.terrain_tolerance_m, "--terrain-tolerance"),
+        (props.get("terrain_tolerance_m"), "field property terrain_tolerance_m"),
+        (rules.TERRAIN_TOLERANCE_M, "default"),
+    )
+    limits = {}
+    for key, default in (
+        ("climb_rate_ms", rules.CLIMB_RATE_MS),
+        ("sink_rate_ms", rules.SINK_RATE_MS),
+        ("max_landing_slope_deg", rules.LANDING_SLOPE_MAX_DEG),
+    ):
+        limits[key] = pick(key, (veh and getattr(veh, key), vsrc), (default, "default"))
+    return Terrain(Dem.open(path), float(tol), **limits)

@@ -14,7 +14,8 @@ from missions.errors import MissionError
 
 @dataclass(frozen=True)
 class Vehicle:
-    """An airframe: cruise airspeed, bank limit, endurance, optional turn radius override."""
+    """An airframe: cruise airspeed, bank limit, endurance, optional turn radius override, and
+    for terrain following its climb and sink rates and the steepest ground it lands on."""
 
     name: str
     airspeed_ms: float
@@ -22,6 +23,9 @@ class Vehicle:
     endurance_min: float
     turn_radius_m: float | None = None
     wind_ms: float = 0.0
+    climb_rate_ms: float | None = None
+    sink_rate_ms: float | None = None
+    max_landing_slope_deg: float | None = None
 
 
 @dataclass(frozen=True)
@@ -81,6 +85,10 @@ def _parse(doc: dict, source: str) -> tuple[dict[str, Vehicle], dict[str, Camera
             _number(t, "endurance_min", where),
             _number(t, "turn_radius_m", where, required=False),
             _number(t, "wind_ms", where, required=False) or 0.0,
+            *(
+                _number(t, k, where, required=False) or None
+                for k in ("climb_rate_ms", "sink_rate_ms", "max_landing_slope_deg")
+            ),
         )
         if not (v.airspeed_ms > 0 and 0 < v.max_bank_deg <= 60 and v.endurance_min > 0):
             raise MissionError(

@@ -5,10 +5,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from numbers import Real
+from typing import TYPE_CHECKING
 
 from missions import rules
 from missions.errors import MissionError
 from planner.path import Pose
+
+if TYPE_CHECKING:
+    from missions.terrain import Terrain
 
 G = 9.80665  # standard gravity, m/s^2
 MAX_BANK_DEG = 60.0  # beyond this a small fixed wing loses too much lift margin to hold height
@@ -45,9 +49,11 @@ def turn_radius(airspeed_ms: float, bank_deg: float, wind_ms: float = 0.0) -> fl
 class MissionSettings:
     """Everything the mission builder needs besides the route; validated on creation.
 
-    Altitudes are metres above home (MAV_FRAME_GLOBAL_RELATIVE_ALT). `landing` is a pose in the
-    job's local frame (x, y metres, heading of the landing run in radians CCW from east); None
-    lands at the launch point into the launch heading (a launch into the wind lands into it).
+    Altitudes are metres above home (MAV_FRAME_GLOBAL_RELATIVE_ALT); with `terrain`, metres
+    above the ground under the aircraft, and the items are sent AMSL (MAV_FRAME_GLOBAL).
+    `landing` is a pose in the job's local frame (x, y metres, heading of the landing run in
+    radians CCW from east); None lands at the launch point into the launch heading (a launch
+    into the wind lands into it).
     """
 
     altitude_m: float = rules.ALTITUDE_M  # survey altitude: transects, lead-ins, run-outs and turns
@@ -71,6 +77,8 @@ class MissionSettings:
     # flight time of one sortie at airspeed_ms (the endurance less the operator's reserve);
     # a longer mission is split into sorties. None: no limit
     endurance_s: float | None = None
+    # terrain following (--dem): altitudes become heights above the DEM's ground, sent AMSL
+    terrain: Terrain | None = None
 
     def __post_init__(self) -> None:
         _positive("altitude_m", self.altitude_m)

@@ -20,7 +20,12 @@ from missions.build.geometry import (
     span_polyline,
 )
 from missions.item import DO_SET_CAM_TRIGG_DIST, NAV_LAND, NAV_TAKEOFF, MissionItem
+from missions.terrain.dem import Ground
+from missions.terrain.imaging import positional_alts, span_heights, strip
 from planner.tolerance import LENGTH_EPS
+
+# Stations along imaging legs where the footprint's width follows the flown height (m).
+TERRAIN_STATION_M = 10.0
 
 
 def check_missions(
@@ -34,6 +39,8 @@ def check_missions(
     switch: float = rules.SWITCH_DISTANCE_M,
     trigger: float | None = None,
     tracking: float = rules.TRACKING_ERROR_M,
+    ground: Ground | None = None,
+    spacing_height: float | None = None,
 ) -> dict:
     """Coverage, imaging over holes, no-fly intrusion, fillets and landing of every mission.
 
@@ -44,11 +51,17 @@ def check_missions(
     metres before k (the per-leg model of DESIGN.md). With the camera's `trigger` distance the
     report adds `predicted_imaged_fraction` (`predicted_imaged`): what the photos of the flight
     will image, of the field outside any no-fly zones.
+
+    With `ground` (terrain following: altitudes AMSL) the footprint is taken at the flown
+    height: a strip `spacing` wide at `spacing_height` above the ground is as much wider or
+    narrower as the aircraft flies higher or lower there (`imaging_height_m`: the lowest and
+    highest height above the ground on imaging legs).
     """
     area = unary_union(list(fields))
     holes = unary_union([Polygon(r) for f in fields for r in f.interiors])
     zones = unary_union(list(nofly)) if nofly else None
     footprints, per, flown = [], [], []
+    heights: list[tuple[float, float]] = []
     hole_m = nofly_m = 0.0
     for items in missions:
         pts, camera = mission_polyline(items, frame)
@@ -56,7 +69,14 @@ def check_missions(
         lines = [LineString(span_polyline(pts, s0, s1)) for s0, s1 in spans]
         if trigger is not None:
             flown.extend(photo_strip(ln, spacing, trigger, tracking) for ln in lines)
-        footprints.extend(ln.buffer(spacing / 2, cap_style="flat") for ln in lines)
+        if ground is not None and spacing_height:
+            alts = positional_alts(items)
+            for s0, s1 in spans:
+                at, h = span_heights(pts, alts, s0, s1, ground, TERRAIN_STATION_M)
+                heights.append((float(h.min()), float(h.max())))
+                footprints.extend(strip(at, spacing / 2 * np.maximum(h, 0.0) / spacing_height))
+        else:
+            footprints.extend(ln.buffer(spacing / 2, cap_style="flat") for ln in lines)
         if not holes.is_empty:
             hole_m += sum(ln.intersection(holes).length for ln in lines)
         path = LineString(pts) if len(pts) > 1 else None
@@ -84,6 +104,8 @@ def check_missions(
         "nofly_m": nofly_m,
         "missions": per,
     }
+    if heights:
+        out["imaging_height_m"] = (min(h[0] for h in heights), max(h[1] for h in heights))
     # ground under a no-fly zone cannot be imaged from lanes that never enter it
     outside = area.difference(zones) if zones is not None else area
     if trigger is not None:

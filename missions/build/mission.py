@@ -52,6 +52,7 @@ from missions.aircraft.vehicle import MissionSettings
 from missions.build.geometry import (
     POSE_TOL_M,
     POSE_TOL_RAD,
+    fillet_tangents,
     landing_orbits,
     leading_straight,
     path_end_pose,
@@ -65,6 +66,7 @@ from missions.item import (
     DO_CHANGE_SPEED,
     DO_LAND_START,
     DO_SET_CAM_TRIGG_DIST,
+    FRAME_GLOBAL,
     FRAME_GLOBAL_RELATIVE_ALT,
     FRAME_MISSION,
     NAV_LAND,
@@ -74,6 +76,7 @@ from missions.item import (
     NAV_WAYPOINT,
     MissionItem,
 )
+from missions.terrain.follow import Profile, follow
 from planner.detour import NoFlyMap, safe_transition
 from planner.dubins import dubins_path
 from planner.path import Point, Pose, Segment, sample_path
@@ -118,8 +121,14 @@ def _unit(h: float) -> np.ndarray:
 
 
 def takeoff_pose(launch: Pose, settings: MissionSettings) -> Pose:
-    """Pose at the NAV_TAKEOFF item: ahead on the launch heading, at the end of the climb."""
-    d = settings.clearance_altitude / math.tan(math.radians(settings.takeoff_climb_deg))
+    """Pose at the NAV_TAKEOFF item: ahead on the launch heading, at the end of the climb (with
+    terrain: where the climb reaches the clearance above the ground under it)."""
+    if settings.terrain is not None:
+        d = settings.terrain.takeoff(
+            launch, settings.clearance_altitude, settings.takeoff_climb_deg
+        )[0]
+    else:
+        d = settings.clearance_altitude / math.tan(math.radians(settings.takeoff_climb_deg))
     p = np.asarray(launch[:2], dtype=float) + d * _unit(launch[2])
     return (float(p[0]), float(p[1]), float(launch[2]))
 
@@ -209,6 +218,7 @@ class _Builder:
         self.switch = float(settings.switch_distance_m)
         self.n = len(route.transects)
         self._turns: dict[int, np.ndarray] = {}
+        self.last_profile: Profile | None = None  # of the last sortie built with terrain
 
     # -- geometry of the route ------------------------------------------------------------
 
@@ -395,17 +405,85 @@ class _Builder:
             )
 
     def sortie(self, i: int, j: int) -> list[_Entry]:
-        """Entries of the sortie that flies transects i..j (inclusive)."""
+        """Entries of the sortie that flies transects i..j (inclusive); with terrain, at
+        altitudes AMSL and with the waypoints the terrain needs (`follow_terrain`)."""
         out = self.head(i)
         for k in range(i, j + 1):
             if k > i:
                 out += self.turn_entries(k)
             out += self.transect(k, k == i, k == j)
-        return out + self.tail(j)
+        out += self.tail(j)
+        return out if self.settings.terrain is None else self.follow_terrain(out)
+
+    def follow_terrain(self, entries: list[_Entry]) -> list[_Entry]:
+        """The entries at altitudes AMSL that keep their heights above the DEM's ground, with
+        waypoints added on legs whose straight line would leave the band (missions.terrain)."""
+        s = self.settings
+        terrain = s.terrain
+        assert terrain is not None
+        pos = [k for k, e in enumerate(entries) if e.xy is not None]
+        chain = [k for k in pos if entries[k].command in (NAV_TAKEOFF, NAV_WAYPOINT)]
+        pts = np.array([entries[k].xy for k in chain], dtype=float)
+        heights = np.array([entries[k].alt for k in chain], dtype=float)
+        fixed = np.full(len(chain), np.nan)
+        _, z_takeoff, _ = terrain.takeoff(self.launch, s.clearance_altitude, s.takeoff_climb_deg)
+        fixed[0] = z_takeoff
+        # no point inside a turn's fillet, nor within the switch distance before a waypoint
+        # whose items PX4 runs early (the camera items, the speed after takeoff)
+        t = fillet_tangents(pts, self.radius) if len(pts) > 2 else np.zeros(len(pts))
+        runs_items = np.array(
+            [k + 1 < len(entries) and entries[k + 1].xy is None for k in chain], dtype=bool
+        )
+        keep_from = t[:-1] + POSE_TOL_M
+        keep_to = np.maximum(t[1:], np.where(runs_items[1:], self.switch, 0.0)) + POSE_TOL_M
+        keep_to[-1] += self.radius  # the last leg ends where the landing orbit (or RTL) begins
+        prof = follow(pts, heights, fixed, keep_from, keep_to, terrain, s.airspeed_ms)
+        self.last_profile = prof
+        added: dict[int, list[_Entry]] = {}
+        for leg, x, y, z in prof.added:
+            added.setdefault(chain[leg], []).append(
+                _Entry(NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0), (x, y), z)
+            )
+        alt = dict(zip(chain, prof.alts.tolist(), strict=True))
+        land = next((e for e in entries if e.command == NAV_LAND), None)
+        orbit = next((e for e in entries if e.command == NAV_LOITER_TO_ALT), None)
+        if land is not None and orbit is not None:
+            assert land.xy is not None and orbit.xy is not None
+            pose = s.landing if s.landing is not None else self.launch
+            u = _unit(pose[2])
+            exit_pt = np.asarray(land.xy) - s.approach_distance * u
+            g_land, z_orbit = terrain.landing(
+                land.xy,
+                pose[2],
+                orbit.xy,
+                abs(orbit.params[1]),
+                (float(exit_pt[0]), float(exit_pt[1])),
+                s.approach_altitude_m,
+            )
+        out: list[_Entry] = []
+        pending: list[_Entry] = []  # the points added on the leg after the last waypoint
+        for k, e in enumerate(entries):
+            if e.xy is None:
+                out.append(e)  # a waypoint's DO items stay right after it
+                continue
+            out.extend(pending)
+            pending = added.get(k, [])
+            if e.command == NAV_LOITER_TO_ALT:
+                z = z_orbit
+            elif e.command == NAV_LAND:
+                z = g_land
+            else:
+                z = alt[k]
+            out.append(_Entry(e.command, e.params, e.xy, z))
+        out.extend(pending)
+        return out
 
 
-def _items(entries: Sequence[_Entry], frame: LocalFrame) -> tuple[MissionItem, ...]:
-    """Entries -> MissionItems, positions converted to lat/lon in one call."""
+def _items(
+    entries: Sequence[_Entry], frame: LocalFrame, amsl: bool = False
+) -> tuple[MissionItem, ...]:
+    """Entries -> MissionItems, positions converted to lat/lon in one call; `amsl`: altitudes
+    above mean sea level (MAV_FRAME_GLOBAL), else above home."""
     pos = [e.xy for e in entries if e.xy is not None]
     lon, lat = frame.to_geo(np.array([p[0] for p in pos]), np.array([p[1] for p in pos]))
     out = []
@@ -422,7 +500,7 @@ def _items(entries: Sequence[_Entry], frame: LocalFrame) -> tuple[MissionItem, .
                     lat=float(lat[k]),
                     lon=float(lon[k]),
                     alt=float(e.alt),
-                    frame=FRAME_GLOBAL_RELATIVE_ALT,
+                    frame=FRAME_GLOBAL if amsl else FRAME_GLOBAL_RELATIVE_ALT,
                 )
             )
             k += 1
@@ -449,7 +527,7 @@ def build_mission(
             f"the mission needs {len(entries)} items, more than max_items = "
             f"{settings.max_items}: split it into sorties"
         )
-    return _items(entries, frame)
+    return _items(entries, frame, amsl=settings.terrain is not None)
 
 
 def build_sorties(
@@ -458,13 +536,16 @@ def build_sorties(
     settings: MissionSettings,
     launch: Pose,
     nofly: NoFly = None,
+    profiles: list[Profile] | None = None,
 ) -> list[tuple[MissionItem, ...]]:
     """The route as consecutive missions of at most settings.max_items items each, each flying
     at most settings.sortie_reach_m (as `flown_length` measures it) if the settings give an
     endurance.
 
     Each sortie takes off, flies as many consecutive transects as fit, and lands; the next one
-    resumes at the following transect, so no lane is imaged twice. Arguments as build_mission.
+    resumes at the following transect, so no lane is imaged twice. Arguments as build_mission;
+    with terrain, each sortie's altitude profile (`missions.terrain.Profile`) is appended to
+    `profiles` if given.
     """
     b = _Builder(route, settings, launch, nofly)
     cap, reach = settings.max_items, settings.sortie_reach_m
@@ -505,7 +586,19 @@ def build_sorties(
                 f"the endurance ({settings.endurance_s / 60:.1f} min) is too short: transect "
                 f"{i} alone needs {need / 60:.1f} min of flight with its takeoff and landing"
             )
-        sorties.append(_items(b.sortie(i, best), frame))
+        entries = b.sortie(i, best)
+        # the waypoints the terrain adds count too: fly fewer transects if they overflow
+        while len(entries) > cap and best > i:
+            best -= 1
+            entries = b.sortie(i, best)
+        if len(entries) > cap:
+            raise MissionError(
+                f"max_items = {cap} is too small: transect {i} alone needs {len(entries)} "
+                "items with its takeoff, landing and terrain-following waypoints"
+            )
+        if profiles is not None and b.last_profile is not None:
+            profiles.append(b.last_profile)
+        sorties.append(_items(entries, frame, amsl=settings.terrain is not None))
         i = best + 1
     return sorties
 

@@ -162,13 +162,20 @@ def _choices(args: argparse.Namespace) -> Choices:
         glide_slope_deg=args.glide_slope,
         max_items=args.max_items,
         photos_in_turns=args.photos_in_turns,
+        dem=args.dem,
+        terrain_tolerance_m=args.terrain_tolerance,
     )
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plan missions for the job and write them to the output directory."""
     job = load(args.files)
-    resolved = resolve(_choices(args), job.field_properties[0], drawn_cells=len(job.cells))
+    resolved = resolve(
+        _choices(args),
+        job.field_properties[0],
+        drawn_cells=len(job.cells),
+        field_dir=Path(args.files[0]).parent,
+    )
     options, settings, used = resolved.options, resolved.settings, resolved.used
     launches = []
     for text in args.launch:
@@ -590,6 +597,21 @@ def _add_plan(sub: Any) -> None:
         help=f"mission size of the autopilot ({rules.MAX_ITEMS} on most PX4 boards, 1000 on some)",
     )
     g.add_argument("--photos-in-turns", action="store_true", help="keep the camera on in turns")
+    g = p.add_argument_group("terrain following")
+    g.add_argument(
+        "--dem",
+        metavar="FILE",
+        help='a digital elevation model (GeoTIFF, any CRS; SRTM 1", Copernicus GLO-30): the '
+        "altitudes become heights above its ground, sent AMSL (needs the terrain extra); "
+        "default: the field's dem property",
+    )
+    g.add_argument(
+        "--terrain-tolerance",
+        type=_positive,
+        metavar="M",
+        help="with --dem: a waypoint is added where the line between two would fly more than M "
+        f"above or below the wanted height ({rules.TERRAIN_TOLERANCE_M:g})",
+    )
     p.add_argument("--json", action="store_true", help="also print summary.json on stdout")
     p.add_argument("--no-preview", action="store_true", help="do not draw preview.png")
     p.add_argument(

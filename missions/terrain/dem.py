@@ -1,0 +1,226 @@
+"""A digital elevation model (a GeoTIFF in any CRS), read with rasterio, sampled in its own CRS.
+
+rasterio is an optional extra (`pip install 'swathwing[terrain]'`): it is imported only when a
+DEM is opened, and without it `--dem` stops with one line naming the extra.
+
+Heights are read with `masked=True` over a window of the raster (rasterio fills what lies
+outside a raster with 0 unless asked for a mask) and interpolated bilinearly between pixel
+centres. A point outside the raster or next to a nodata pixel has no height: `Dem.sample`
+says which, and the caller names the place in its error (`Ground.heights`).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyproj
+
+from geo.frame import LocalFrame
+from missions.errors import MissionError
+
+TERRAIN_EXTRA = "pip install 'swathwing[terrain]'"
+
+INSIDE, OUTSIDE, NODATA = 0, 1, 2
+"""What `Dem.sample` says of each point: a height, outside the raster, on nodata."""
+
+# Metres per degree of latitude (WGS84, mean) for the resolution of a geographic DEM.
+_M_PER_DEG = 111_132.0
+
+
+class TerrainError(MissionError):
+    """A DEM that cannot be read, has no CRS, or has no height where the mission flies."""
+
+
+def _rasterio() -> Any:
+    try:
+        return importlib.import_module("rasterio")
+    except ImportError:
+        raise TerrainError(
+            f"--dem (terrain following) needs rasterio, an optional extra: {TERRAIN_EXTRA}"
+        ) from None
+
+
+def vertical_datum(crs: pyproj.CRS) -> str:
+    """The DEM's vertical datum as its CRS states it, or what is assumed without one."""
+    for sub in crs.sub_crs_list or []:
+        if sub.is_vertical:
+            return f"{sub.name} (stated by the DEM)"
+    return (
+        "not stated by the DEM: heights taken as above mean sea level (the EGM96 / EGM2008 geoid "
+        "of SRTM and Copernicus GLO-30), as PX4's GPS reports altitude (AMSL)"
+    )
+
+
+@dataclass
+class Dem:
+    """An opened DEM: its CRS, geotransform and nodata, and a cache of the window read so far."""
+
+    path: str
+    crs: pyproj.CRS
+    transform: tuple[float, float, float, float, float, float]  # affine a, b, c, d, e, f
+    width: int
+    height: int
+    nodata: float | None
+    resolution_m: float  # the pixel's shorter side in metres (at the raster's centre)
+    datum: str
+    scale: float = 1.0
+    offset: float = 0.0
+    _window: tuple[int, int] = field(default=(0, 0), repr=False)  # row, col of the cache
+    _data: np.ndarray | None = field(default=None, repr=False)
+    _mask: np.ndarray | None = field(default=None, repr=False)
+
+    @classmethod
+    def open(cls, path: str | Path) -> Dem:
+        """Open a GeoTIFF (or any raster GDAL reads); TerrainError naming what is wrong."""
+        rio = _rasterio()
+        p = Path(path)
+        if not p.is_file():
+            raise TerrainError(f"{p}: no such DEM file")
+        try:
+            with rio.open(p) as ds:
+                if ds.crs is None:
+                    raise TerrainError(f"{p}: the DEM has no CRS (a GeoTIFF without georeference)")
+                t = ds.transform
+                if t.b != 0.0 or t.d != 0.0:
+                    raise TerrainError(f"{p}: a rotated DEM grid is not supported")
+                if ds.count < 1 or ds.width < 2 or ds.height < 2:
+                    raise TerrainError(f"{p}: the DEM needs one band of at least 2 x 2 pixels")
+                crs = pyproj.CRS.from_wkt(ds.crs.to_wkt())
+                dx, dy = abs(t.a), abs(t.e)
+                if crs.is_geographic:
+                    lat = t.f + t.e * ds.height / 2.0
+                    res = min(dx * _M_PER_DEG * math.cos(math.radians(lat)), dy * _M_PER_DEG)
+                else:
+                    unit = crs.axis_info[0].unit_conversion_factor if crs.axis_info else 1.0
+                    res = min(dx, dy) * unit
+                return cls(
+                    str(p),
+                    crs,
+                    (t.a, t.b, t.c, t.d, t.e, t.f),
+                    ds.width,
+                    ds.height,
+                    None if ds.nodata is None else float(ds.nodata),
+                    float(res),
+                    vertical_datum(crs),
+                    float(ds.scales[0] or 1.0),
+                    float(ds.offsets[0] or 0.0),
+                )
+        except rio.errors.RasterioIOError as e:
+            raise TerrainError(f"{p}: not a DEM rasterio can read ({e})") from None
+
+    def pixels(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(col, row) as fractions of pixels (integer at pixel corners) of points in the DEM CRS."""
+        a, _, c, _, e, f = self.transform
+        return (np.asarray(x) - c) / a, (np.asarray(y) - f) / e
+
+    def _ensure(self, r0: int, r1: int, c0: int, c1: int) -> None:
+        """Hold rows r0..r1 and columns c0..c1 (inclusive) in the cache, reading if needed."""
+        if self._data is not None:
+            wr, wc = self._window
+            h, w = self._data.shape
+            if r0 >= wr and c0 >= wc and r1 < wr + h and c1 < wc + w:
+                return
+            r0, c0 = min(r0, wr), min(c0, wc)
+            r1, c1 = max(r1, wr + h - 1), max(c1, wc + w - 1)
+        rio = _rasterio()
+        from rasterio.windows import Window
+
+        with rio.open(self.path) as ds:
+            band = ds.read(1, window=Window(c0, r0, c1 - c0 + 1, r1 - r0 + 1), masked=True)
+        data = np.asarray(band.data, dtype=np.float32)
+        mask = np.ma.getmaskarray(band) | ~np.isfinite(data)
+        if self.scale != 1.0 or self.offset != 0.0:
+            data = data * self.scale + self.offset
+        self._window, self._data, self._mask = (r0, c0), data, mask
+
+    def prefetch(self, x: np.ndarray, y: np.ndarray) -> None:
+        """Read once the window that covers these points (DEM CRS) and the raster around them."""
+        col, row = self.pixels(x, y)
+        ok = np.isfinite(col) & np.isfinite(row)
+        if not ok.any():
+            return
+        c0 = int(np.clip(np.floor(col[ok].min()) - 1, 0, self.width - 1))
+        c1 = int(np.clip(np.ceil(col[ok].max()) + 1, 0, self.width - 1))
+        r0 = int(np.clip(np.floor(row[ok].min()) - 1, 0, self.height - 1))
+        r1 = int(np.clip(np.ceil(row[ok].max()) + 1, 0, self.height - 1))
+        self._ensure(r0, r1, c0, c1)
+
+    def sample(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Heights (bilinear between pixel centres) at points in the DEM CRS, and per point
+        INSIDE, OUTSIDE (of the raster) or NODATA (a nodata pixel among its four); heights are
+        NaN where there is none."""
+        col, row = self.pixels(x, y)
+        z = np.full(col.shape, np.nan)
+        status = np.full(col.shape, OUTSIDE, dtype=np.int8)
+        inside = (col >= 0) & (col <= self.width) & (row >= 0) & (row <= self.height)
+        if not inside.any():
+            return z, status
+        fc, fr = col[inside] - 0.5, row[inside] - 0.5
+        i0 = np.clip(np.floor(fc), 0, self.width - 2).astype(np.intp)
+        j0 = np.clip(np.floor(fr), 0, self.height - 2).astype(np.intp)
+        self._ensure(int(j0.min()), int(j0.max()) + 1, int(i0.min()), int(i0.max()) + 1)
+        assert self._data is not None and self._mask is not None
+        tc = np.clip(fc - i0, 0.0, 1.0)
+        tr = np.clip(fr - j0, 0.0, 1.0)
+        wr, wc = self._window
+        r, c = j0 - wr, i0 - wc
+        d, m = self._data, self._mask
+        bad = m[r, c] | m[r, c + 1] | m[r + 1, c] | m[r + 1, c + 1]
+        top = d[r, c] * (1 - tc) + d[r, c + 1] * tc
+        bottom = d[r + 1, c] * (1 - tc) + d[r + 1, c + 1] * tc
+        h = (top * (1 - tr) + bottom * tr).astype(np.float64)
+        z[inside] = np.where(bad, np.nan, h)
+        status[inside] = np.where(bad, NODATA, INSIDE)
+        return z, status
+
+
+class Ground:
+    """A DEM seen from a job's local frame: ground heights under local (x, y) metres."""
+
+    def __init__(self, dem: Dem, frame: LocalFrame) -> None:
+        self.dem = dem
+        self.frame = frame
+        local = pyproj.CRS.from_proj4(
+            f"+proj=aeqd +lat_0={frame.lat0!r} +lon_0={frame.lon0!r} +datum=WGS84 +units=m +no_defs"
+        )
+        self._to_dem = pyproj.Transformer.from_crs(local, dem.crs, always_xy=True)
+
+    def prefetch(self, x: np.ndarray, y: np.ndarray) -> None:
+        """Read the DEM window under these local points at once (one read for the job)."""
+        dx, dy = self._to_dem.transform(np.asarray(x, float), np.asarray(y, float))
+        self.dem.prefetch(np.asarray(dx), np.asarray(dy))
+
+    def heights(self, x: np.ndarray, y: np.ndarray, what: str) -> np.ndarray:
+        """Ground heights at local points; TerrainError naming `what` and where (lat, lon) if
+        the DEM has none there (outside it, or nodata)."""
+        x = np.asarray(x, dtype=float).ravel()
+        y = np.asarray(y, dtype=float).ravel()
+        if len(x) == 0:
+            return np.empty(0)
+        dx, dy = self._to_dem.transform(x, y)
+        z, status = self.dem.sample(np.asarray(dx), np.asarray(dy))
+        bad = np.flatnonzero(status != INSIDE)
+        if len(bad):
+            k = int(bad[0])
+            lon, lat = self.frame.to_geo(x[k : k + 1], y[k : k + 1])
+            where = f"{float(lat[0]):.6f}, {float(lon[0]):.6f}"
+            n = len(bad)
+            if status[k] == OUTSIDE:
+                raise TerrainError(
+                    f"{self.dem.path}: the DEM does not cover {what}: {n} point(s) outside it, "
+                    f"the first at {where}"
+                )
+            raise TerrainError(
+                f"{self.dem.path}: the DEM has nodata under {what}: {n} point(s), the first at "
+                f"{where}"
+            )
+        return z
+
+    def height(self, x: float, y: float, what: str) -> float:
+        """The ground height at one local point (as `heights`)."""
+        return float(self.heights(np.array([x]), np.array([y]), what)[0])
