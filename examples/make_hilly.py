@@ -10,6 +10,7 @@ The heights are made up (a tilted plane, a ridge, a low hill), in metres above m
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,8 @@ import pyproj
 import rasterio
 from rasterio.transform import from_origin
 
-HERE = Path(__file__).resolve().parent
+# where to write (the tests make the example again elsewhere and compare)
+HERE = Path(os.environ.get("SWATHWING_EXAMPLE_DIR") or Path(__file__).resolve().parent)
 CRS = "EPSG:32750"  # WGS 84 / UTM zone 50S
 ORIGIN = (420_000.0, 6_466_000.0)  # the DEM's north-west corner (east, north)
 PIXEL = 10.0
