@@ -219,7 +219,8 @@ def _bind_terrain(terrain: Terrain, job: LocalJob, launches: Sequence[tuple[Pose
     ys = [miny, maxy, *(p[1] for p, _ in launches)]
     x0, x1, y0, y1 = min(xs) - margin, max(xs) + margin, min(ys) - margin, max(ys) + margin
     gx, gy = np.meshgrid(np.linspace(x0, x1, 9), np.linspace(y0, y1, 9))
-    bound.ground.prefetch(gx.ravel(), gy.ravel())
+    # read while the planner plans the routes
+    bound.ground.prefetch(gx.ravel(), gy.ravel(), background=True)
     return bound
 
 

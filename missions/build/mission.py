@@ -38,6 +38,7 @@ What the items look like and why (measured PX4 behaviour in ../shared/px4-facts.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -219,6 +220,7 @@ class _Builder:
         self.n = len(route.transects)
         self._turns: dict[int, np.ndarray] = {}
         self.last_profile: Profile | None = None  # of the last sortie built with terrain
+        self.last_items: Counter[int] = Counter()
 
     # -- geometry of the route ------------------------------------------------------------
 
@@ -408,16 +410,23 @@ class _Builder:
         """Entries of the sortie that flies transects i..j (inclusive); with terrain, at
         altitudes AMSL and with the waypoints the terrain needs (`follow_terrain`)."""
         out = self.head(i)
+        part = [i] * len(out)  # the transect each entry is flown for
         for k in range(i, j + 1):
-            if k > i:
-                out += self.turn_entries(k)
-            out += self.transect(k, k == i, k == j)
-        out += self.tail(j)
-        return out if self.settings.terrain is None else self.follow_terrain(out)
+            more = (self.turn_entries(k) if k > i else []) + self.transect(k, k == i, k == j)
+            out += more
+            part += [k] * len(more)
+        tail = self.tail(j)
+        out += tail
+        part += [j] * len(tail)
+        return out if self.settings.terrain is None else self.follow_terrain(out, part)
 
-    def follow_terrain(self, entries: list[_Entry]) -> list[_Entry]:
+    def follow_terrain(self, entries: list[_Entry], part: list[int]) -> list[_Entry]:
         """The entries at altitudes AMSL that keep their heights above the DEM's ground, with
-        waypoints added on legs whose straight line would leave the band (missions.terrain)."""
+        waypoints added on legs whose straight line would leave the band (missions.terrain).
+
+        `part[k]` is the transect entry k is flown for: `last_items` counts the items (the
+        added ones too) per transect, so that a sortie over the item limit knows how many
+        transects to leave to the next."""
         s = self.settings
         terrain = s.terrain
         assert terrain is not None
@@ -439,6 +448,9 @@ class _Builder:
         keep_to[-1] += self.radius  # the last leg ends where the landing orbit (or RTL) begins
         prof = follow(pts, heights, fixed, keep_from, keep_to, terrain, s.airspeed_ms)
         self.last_profile = prof
+        self.last_items = Counter(part)
+        for leg, *_ in prof.added:
+            self.last_items[part[chain[leg]]] += 1
         added: dict[int, list[_Entry]] = {}
         for leg, x, y, z in prof.added:
             added.setdefault(chain[leg], []).append(
@@ -589,7 +601,10 @@ def build_sorties(
         entries = b.sortie(i, best)
         # the waypoints the terrain adds count too: fly fewer transects if they overflow
         while len(entries) > cap and best > i:
-            best -= 1
+            over = len(entries) - cap
+            while over > 0 and best > i:
+                over -= b.last_items[best]
+                best -= 1
             entries = b.sortie(i, best)
         if len(entries) > cap:
             raise MissionError(

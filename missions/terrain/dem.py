@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,8 @@ TERRAIN_EXTRA = "pip install 'swathwing[terrain]'"
 INSIDE, OUTSIDE, NODATA = 0, 1, 2
 """What `Dem.sample` says of each point: a height, outside the raster, on nodata."""
 
+# A window of at most this many pixels is read on its own while a prefetch runs.
+_SMALL_READ = 4_000_000
 # Metres per degree of latitude (WGS84, mean) for the resolution of a geographic DEM.
 _M_PER_DEG = 111_132.0
 
@@ -73,6 +76,8 @@ class Dem:
     _window: tuple[int, int] = field(default=(0, 0), repr=False)  # row, col of the cache
     _data: np.ndarray | None = field(default=None, repr=False)
     _mask: np.ndarray | None = field(default=None, repr=False)
+    _reading: threading.Thread | None = field(default=None, repr=False)
+    _failed: BaseException | None = field(default=None, repr=False)
 
     @classmethod
     def open(cls, path: str | Path) -> Dem:
@@ -118,8 +123,21 @@ class Dem:
         a, _, c, _, e, f = self.transform
         return (np.asarray(x) - c) / a, (np.asarray(y) - f) / e
 
+    def _wait(self) -> None:
+        """Let a read in the background (`prefetch`) finish first."""
+        if self._reading is not None:
+            self._reading.join()
+            self._reading = None
+        if self._failed is not None:
+            failed, self._failed = self._failed, None
+            raise failed
+
     def _ensure(self, r0: int, r1: int, c0: int, c1: int) -> None:
         """Hold rows r0..r1 and columns c0..c1 (inclusive) in the cache, reading if needed."""
+        self._wait()
+        self._grow(r0, r1, c0, c1)
+
+    def _grow(self, r0: int, r1: int, c0: int, c1: int) -> None:
         if self._data is not None:
             wr, wc = self._window
             h, w = self._data.shape
@@ -127,6 +145,10 @@ class Dem:
                 return
             r0, c0 = min(r0, wr), min(c0, wc)
             r1, c1 = max(r1, wr + h - 1), max(c1, wc + w - 1)
+        self._window, (self._data, self._mask) = (r0, c0), self._read(r0, r1, c0, c1)
+
+    def _read(self, r0: int, r1: int, c0: int, c1: int) -> tuple[np.ndarray, np.ndarray]:
+        """Heights and nodata mask of rows r0..r1, columns c0..c1 (inclusive)."""
         rio = _rasterio()
         from rasterio.windows import Window
 
@@ -136,10 +158,11 @@ class Dem:
         mask = np.ma.getmaskarray(band) | ~np.isfinite(data)
         if self.scale != 1.0 or self.offset != 0.0:
             data = data * self.scale + self.offset
-        self._window, self._data, self._mask = (r0, c0), data, mask
+        return data, mask
 
-    def prefetch(self, x: np.ndarray, y: np.ndarray) -> None:
-        """Read once the window that covers these points (DEM CRS) and the raster around them."""
+    def prefetch(self, x: np.ndarray, y: np.ndarray, background: bool = False) -> None:
+        """Read once the window that covers these points (DEM CRS); `background`: in a thread
+        (GDAL reads without the GIL) while the caller goes on, the first sample waits for it."""
         col, row = self.pixels(x, y)
         ok = np.isfinite(col) & np.isfinite(row)
         if not ok.any():
@@ -148,7 +171,19 @@ class Dem:
         c1 = int(np.clip(np.ceil(col[ok].max()) + 1, 0, self.width - 1))
         r0 = int(np.clip(np.floor(row[ok].min()) - 1, 0, self.height - 1))
         r1 = int(np.clip(np.ceil(row[ok].max()) + 1, 0, self.height - 1))
-        self._ensure(r0, r1, c0, c1)
+        if not background:
+            self._ensure(r0, r1, c0, c1)
+            return
+        self._wait()
+
+        def read() -> None:
+            try:
+                self._grow(r0, r1, c0, c1)
+            except BaseException as e:  # handed to the first sample
+                self._failed = e
+
+        self._reading = threading.Thread(target=read, name="dem read", daemon=True)
+        self._reading.start()
 
     def sample(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Heights (bilinear between pixel centres) at points in the DEM CRS, and per point
@@ -163,13 +198,22 @@ class Dem:
         fc, fr = col[inside] - 0.5, row[inside] - 0.5
         i0 = np.clip(np.floor(fc), 0, self.width - 2).astype(np.intp)
         j0 = np.clip(np.floor(fr), 0, self.height - 2).astype(np.intp)
-        self._ensure(int(j0.min()), int(j0.max()) + 1, int(i0.min()), int(i0.max()) + 1)
-        assert self._data is not None and self._mask is not None
+        r0, r1 = int(j0.min()), int(j0.max()) + 1
+        c0, c1 = int(i0.min()), int(i0.max()) + 1
+        if (
+            self._reading is not None
+            and self._reading.is_alive()
+            and (r1 - r0 + 1) * (c1 - c0 + 1) <= _SMALL_READ
+        ):
+            # a few points (the launch, the landing) while the big read is under way
+            (wr, wc), (d, m) = (r0, c0), self._read(r0, r1, c0, c1)
+        else:
+            self._ensure(r0, r1, c0, c1)
+            assert self._data is not None and self._mask is not None
+            (wr, wc), d, m = self._window, self._data, self._mask
         tc = np.clip(fc - i0, 0.0, 1.0)
         tr = np.clip(fr - j0, 0.0, 1.0)
-        wr, wc = self._window
         r, c = j0 - wr, i0 - wc
-        d, m = self._data, self._mask
         bad = m[r, c] | m[r, c + 1] | m[r + 1, c] | m[r + 1, c + 1]
         top = d[r, c] * (1 - tc) + d[r, c + 1] * tc
         bottom = d[r + 1, c] * (1 - tc) + d[r + 1, c + 1] * tc
@@ -190,10 +234,10 @@ class Ground:
         )
         self._to_dem = pyproj.Transformer.from_crs(local, dem.crs, always_xy=True)
 
-    def prefetch(self, x: np.ndarray, y: np.ndarray) -> None:
+    def prefetch(self, x: np.ndarray, y: np.ndarray, background: bool = False) -> None:
         """Read the DEM window under these local points at once (one read for the job)."""
         dx, dy = self._to_dem.transform(np.asarray(x, float), np.asarray(y, float))
-        self.dem.prefetch(np.asarray(dx), np.asarray(dy))
+        self.dem.prefetch(np.asarray(dx), np.asarray(dy), background)
 
     def heights(self, x: np.ndarray, y: np.ndarray, what: str) -> np.ndarray:
         """Ground heights at local points; TerrainError naming `what` and where (lat, lon) if
@@ -203,7 +247,29 @@ class Ground:
         if len(x) == 0:
             return np.empty(0)
         dx, dy = self._to_dem.transform(x, y)
-        z, status = self.dem.sample(np.asarray(dx), np.asarray(dy))
+        return self._sampled(np.asarray(dx), np.asarray(dy), x, y, what)
+
+    def heights_along(
+        self, x: np.ndarray, y: np.ndarray, s: np.ndarray, knots: np.ndarray, what: str
+    ) -> np.ndarray:
+        """Ground heights at points (x, y) `s` metres along a polyline, of which `knots` (in
+        increasing s, the polyline's vertices among them, at most a few hundred metres apart)
+        are transformed to the DEM's CRS and the rest interpolated between them: a straight
+        line in the local frame is straight in the DEM's CRS within millimetres over that
+        length, and the transform is the costly part of sampling a long path."""
+        x = np.asarray(x, dtype=float).ravel()
+        y = np.asarray(y, dtype=float).ravel()
+        kx, ky = self._to_dem.transform(x[knots], y[knots])
+        ks = s[knots]
+        # knots may repeat a position (zero-length legs): interp wants increasing ks
+        dx = np.interp(s, ks, np.asarray(kx))
+        dy = np.interp(s, ks, np.asarray(ky))
+        return self._sampled(dx, dy, x, y, what)
+
+    def _sampled(
+        self, dx: np.ndarray, dy: np.ndarray, x: np.ndarray, y: np.ndarray, what: str
+    ) -> np.ndarray:
+        z, status = self.dem.sample(dx, dy)
         bad = np.flatnonzero(status != INSIDE)
         if len(bad):
             k = int(bad[0])

@@ -36,6 +36,10 @@ from missions.aircraft.vehicle import MIN_TAKEOFF_ALT_M
 from missions.terrain.dem import Dem, Ground, TerrainError
 
 _EPS = 1e-6
+# Along a leg, the local -> DEM transform is taken at points this far apart and interpolated
+# between (a 200 m chord of the local frame strays well under a millimetre in a UTM or
+# geographic DEM's coordinates).
+_KNOT_M = 200.0
 
 
 @dataclass(frozen=True)
@@ -249,7 +253,9 @@ def follow(
     vi = np.concatenate(([0], np.cumsum(m)))
     leg = np.concatenate((np.repeat(np.arange(n - 1), m), [n - 2]))
     h = heights[leg] * (1 - f) + heights[leg + 1] * f
-    ground = g.heights(xy[:, 0], xy[:, 1], "the mission's path")
+    # DEM coordinates transformed every _KNOT_M along the legs (and at every vertex) only
+    knots = np.unique(np.concatenate((vi, np.flatnonzero(np.diff(np.floor(s / _KNOT_M))) + 1)))
+    ground = g.heights_along(xy[:, 0], xy[:, 1], s, knots, "the mission's path")
     wanted = ground + h
     z = wanted.copy()
     fixed_at = np.flatnonzero(~np.isnan(fixed))
