@@ -302,6 +302,19 @@ def _print_summary(info: dict, out: str) -> None:
             f"no-fly zones cover {100 * info['nofly_field_fraction']:.2f} % of the field (not "
             f"imaged); coverage of the rest {100 * info['coverage_outside_nofly_fraction']:.2f} %"
         )
+    if "terrain" in info:
+        t = info["terrain"]
+        lo, hi = t["imaging_height_m"]
+        gsd = f", GSD {t['gsd_cm'][0]:.2f}-{t['gsd_cm'][1]:.2f} cm/px" if "gsd_cm" in t else ""
+        print(
+            f"terrain: {t['height_above_ground_m']:g} m above the ground +- {t['tolerance_m']:g} m "
+            f"(altitudes AMSL; datum {t['vertical_datum']}); imaging legs {lo:.1f}-{hi:.1f} m "
+            f"above the ground{gsd}; {t['items_added']} waypoints added, worst height error "
+            f"{t['worst_height_error_m']:.1f} m, steepest climb "
+            f"{100 * t['max_climb_gradient']:.1f} % (limit {100 * t['climb_gradient_limit']:.1f}), "
+            "descent "
+            f"{100 * t['max_sink_gradient']:.1f} % (limit {100 * t['sink_gradient_limit']:.1f})"
+        )
     print()
     print(_table(info))
     for v in info["vehicles"]:

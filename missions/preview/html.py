@@ -369,6 +369,47 @@ def _svg(scene: Scene) -> tuple[str, list[tuple[str, str, str]]]:
     return svg, toggles
 
 
+def _profile_svg(scene: Scene, w: int = 340, h: int = 160) -> str:
+    """Each vehicle's flight altitude over the ground along its path, as a small SVG chart."""
+    if not scene.profiles:
+        return ""
+    lo = min(float(p.ground.min()) for p in scene.profiles) - 5.0
+    hi = max(float(p.altitude.max()) for p in scene.profiles) + 5.0
+    dmax = max(float(p.distance[-1]) for p in scene.profiles) or 1.0
+    left, bottom = 34, 18
+
+    def pts(d: Sequence[float], z: Sequence[float]) -> str:
+        step = max(1, len(d) // 600)
+        return " ".join(
+            f"{_n(left + (w - left - 4) * a / dmax)},{_n((h - bottom) * (hi - b) / (hi - lo))}"
+            for a, b in list(zip(d, z, strict=True))[::step]
+        )
+
+    body = []
+    for p in scene.profiles:
+        ground = pts(p.distance.tolist(), p.ground.tolist())
+        body.append(f'<polyline points="{ground}" fill="none" stroke="#8c6d46" stroke-width="1"/>')
+        body.append(
+            f'<polyline points="{pts(p.distance.tolist(), p.altitude.tolist())}" fill="none" '
+            f'stroke="{scene.path_colour(p.vehicle)}" stroke-width="1.5">'
+            f"<title>vehicle {_esc(p.vehicle)}: altitude (m AMSL)</title></polyline>"
+        )
+    labels = (
+        f'<text x="2" y="10" font-size="9">{hi:.0f} m</text>'
+        f'<text x="2" y="{h - bottom}" font-size="9">{lo:.0f} m</text>'
+        f'<text x="{left}" y="{h - 4}" font-size="9">0</text>'
+        f'<text x="{w - 40}" y="{h - 4}" font-size="9">{dmax / 1000:.1f} km</text>'
+    )
+    return (
+        '<h2 style="font-size:14px">profile</h2>'
+        '<p class="sub">flight altitude over the ground (brown) along the path, m AMSL</p>'
+        f'<svg id="profile" width="{w}" height="{h}" viewBox="0 0 {w} {h}">'
+        + "".join(body)
+        + labels
+        + "</svg>"
+    )
+
+
 def draw_html(scene: Scene) -> str:
     """The scene as a self-contained offline HTML page."""
     info = scene.summary
@@ -423,6 +464,7 @@ def draw_html(scene: Scene) -> str:
 <ul style="font-size:12px;padding-left:18px">{sorties}</ul>
 <h2 style="font-size:14px">layers</h2>
 {boxes}
+{_profile_svg(scene)}
 </div>
 <script>/*<![CDATA[*/{_JS}/*]]>*/</script>
 </body>

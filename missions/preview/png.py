@@ -149,7 +149,12 @@ def draw_png(scene: Scene) -> bytes:
     with matplotlib.rc_context({"font.family": "DejaVu Sans", "hatch.linewidth": 0.8}):
         fig = Figure(figsize=(w_px / _DPI, h_px / _DPI), dpi=_DPI, facecolor="white")
         FigureCanvasAgg(fig)
-        ax = fig.add_axes((0.045, 0.05, 0.645, 0.845))
+        if scene.profiles:
+            # the map above, each vehicle's altitude over the ground below
+            ax = fig.add_axes((0.045, 0.30, 0.645, 0.595))
+            _draw_profiles(fig.add_axes((0.06, 0.05, 0.63, 0.18)), scene)
+        else:
+            ax = fig.add_axes((0.045, 0.05, 0.645, 0.845))
         side = fig.add_axes((0.715, 0.05, 0.27, 0.845))
         side.set_axis_off()
         # Artists of equal zorder are drawn in the order they are added: keep these in order.
@@ -171,6 +176,29 @@ def render_png(out_dir: Path, path: Path | None = None, scene: Scene | None = No
     path = Path(path) if path is not None else out_dir / "preview.png"
     write_bytes_atomic(path, draw_png(scene if scene is not None else load_scene(out_dir)))
     return path
+
+
+def _draw_profiles(ax: Any, scene: Scene) -> None:
+    """Ground and flight altitude (m AMSL) along each vehicle's path from its launch point."""
+    for p in scene.profiles:
+        km = p.distance / 1000.0
+        ax.fill_between(km, p.ground.min() - 5.0, p.ground, color="#c9b79c", alpha=0.35, lw=0)
+        ax.plot(km, p.ground, color="#8c6d46", lw=0.8)
+        ax.plot(km, p.altitude, color=scene.path_colour(p.vehicle), lw=1.2, label=f"{p.vehicle}")
+    lo = min(float(p.ground.min()) for p in scene.profiles)
+    hi = max(float(p.altitude.max()) for p in scene.profiles)
+    ax.set_ylim(lo - 5.0, hi + 0.1 * (hi - lo) + 5.0)
+    ax.set_xlim(0.0, max(float(p.distance[-1]) for p in scene.profiles) / 1000.0)
+    ax.set_xlabel("distance along the path (km)", fontsize=8)
+    ax.set_ylabel("m AMSL", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.set_title(
+        "profile: flight altitude (per vehicle) over the ground (brown), from the DEM",
+        fontsize=8,
+        loc="left",
+    )
+    if len(scene.profiles) > 1:
+        ax.legend(fontsize=7, loc="upper right", ncols=min(6, len(scene.profiles)))
 
 
 def _draw_areas(ax: Any, scene: Scene) -> None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -78,6 +78,17 @@ class Launch:
 
 
 @dataclass(frozen=True)
+class FlightProfile:
+    """A vehicle's (or sortie's) profile along its path from the launch point: distance (m),
+    the ground under it and the altitude flown (m AMSL), from profile.json (terrain following)."""
+
+    vehicle: Any
+    distance: np.ndarray
+    ground: np.ndarray
+    altitude: np.ndarray
+
+
+@dataclass(frozen=True)
 class Scene:
     """What a preview draws, in local metres: the plan.geojson layers and summary.json.
 
@@ -96,6 +107,7 @@ class Scene:
     launches: tuple[Launch, ...]
     summary: dict
     name: str
+    profiles: tuple[FlightProfile, ...] = ()  # with terrain following: ground and altitude
 
     # --- layers derived from the files
 
@@ -254,6 +266,8 @@ class Scene:
         ):
             if info.get(key) is not None:
                 bits.append(f"{label} {round(float(info[key]), 1):g} {unit}")
+                if key == "altitude_m" and "terrain" in info:
+                    bits[-1] += " above the ground (DEM)"
         if info.get("cells") is not None:
             bits.append(f"{info['cells']} cell{'s' if info['cells'] != 1 else ''}")
         if self.field_area:
@@ -323,7 +337,26 @@ def load_scene(out_dir: Path) -> Scene:
     out_dir = Path(out_dir)
     doc = _read_json(out_dir / "plan.geojson")
     info = _read_json(out_dir / "summary.json")
-    return build_scene(doc, info, out_dir.resolve().name, where=out_dir)
+    scene = build_scene(doc, info, out_dir.resolve().name, where=out_dir)
+    if (out_dir / "profile.json").is_file():
+        scene = replace(scene, profiles=read_profiles(out_dir / "profile.json"))
+    return scene
+
+
+def read_profiles(path: Path) -> tuple[FlightProfile, ...]:
+    """The flight profiles of a profile.json (written by `plan` with a DEM)."""
+    doc = _read_json(path)
+    out = []
+    try:
+        for v in doc["vehicles"]:
+            keys = ("distance_m", "ground_m", "altitude_m")
+            arrays = [np.asarray(v[k], dtype=float) for k in keys]
+            if len({len(a) for a in arrays}) != 1 or len(arrays[0]) < 2:
+                raise ValueError("arrays of different lengths")
+            out.append(FlightProfile(v["id"], *arrays))
+    except (KeyError, TypeError, ValueError) as e:
+        raise MissionError(f"{path}: not a flight profile document ({e})") from None
+    return tuple(out)
 
 
 def build_scene(doc: Any, info: Any, name: str, where: Path | None = None) -> Scene:

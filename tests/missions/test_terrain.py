@@ -344,3 +344,27 @@ def test_shipped_example_dem_is_what_its_script_makes(tmp_path: Path) -> None:
         tmp_path / "hilly.geojson"
     ).read_text()
     assert (ROOT / "examples" / "hilly-dem.tif").stat().st_size < 300_000
+
+
+def test_preview_draws_each_vehicles_profile(tmp_path: Path, field: Path, capsys) -> None:
+    from missions.preview import render_html
+    from missions.preview.scene import load_scene
+
+    surface = ridge(40.0, 300.0)
+    dem = write_dem(tmp_path / "ridge.tif", surface)
+    out = tmp_path / "out"
+    code, err = _cli(capsys, field, "-o", out, "--dem", dem, "--vehicles", "2")
+    assert code == 0, err
+    scene = load_scene(out)
+    assert [p.vehicle for p in scene.profiles] == [1, 2]
+    for p in scene.profiles:
+        assert np.all(np.diff(p.distance) >= 0)
+        # the ground drawn is the DEM's under the path, the altitude above it in the air
+        assert p.ground.max() <= 300.0 + 40.0 + 0.5 and p.ground.min() >= 300.0 - 0.5
+        assert np.all(p.altitude >= p.ground - 0.5)
+    page = render_html(out).read_text()
+    assert page.count('stroke="#8c6d46"') == 2 and '<svg id="profile"' in page
+    flat = tmp_path / "flat"
+    code, err = _cli(capsys, field, "-o", flat)
+    assert code == 0 and not (flat / "profile.json").exists()
+    assert load_scene(flat).profiles == ()
