@@ -454,7 +454,10 @@ def _terrain_summary(plan: JobPlan, info: dict, used: dict) -> None:
         t["gsd_cm"] = [round(lo * gsd, 3), round(hi * gsd, 3)]
     profiles = [p for v in plan.vehicles for p in v.profiles]
     t["items_added"] = sum(len(p.added) for p in profiles)
+    # against ground + height (larger than the tolerance only where the limits raised it)
     t["worst_height_error_m"] = round(max(p.worst_error_m for p in profiles), 2)
+    # against the rate-limited profile: the band
+    t["worst_band_error_m"] = round(max(p.worst_band_m for p in profiles), 2)
     t["lowest_below_wanted_m"] = round(min(p.lowest_m for p in profiles), 2)
     t["max_climb_gradient"] = round(max(p.climb for p in profiles), 4)
     t["max_sink_gradient"] = round(max(p.sink for p in profiles), 4)

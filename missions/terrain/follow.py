@@ -195,11 +195,15 @@ class Terrain:
 
 @dataclass(frozen=True)
 class Profile:
-    """Altitudes (AMSL) for a chain of waypoints and the waypoints added between them."""
+    """Altitudes (AMSL) for a chain of waypoints and the waypoints added between them, and
+    how the straight lines between them fly: against the wanted height (ground + height; off
+    by more than the tolerance only where the climb or sink limit raised the profile) and
+    against the rate-limited profile (the band)."""
 
     alts: np.ndarray  # per given vertex
     added: tuple[tuple[int, float, float, float], ...]  # (leg k: after vertex k, x, y, alt)
     worst_error_m: float  # largest |flown - wanted| height above ground along the legs
+    worst_band_m: float  # largest |flown - profile|: within the tolerance where it holds
     lowest_m: float  # lowest flown - wanted (negative: below the wanted height)
     climb: float  # steepest climb gradient flown
     sink: float  # steepest sink gradient flown
@@ -245,7 +249,7 @@ def follow(
     n = len(pts)
     if n < 2:
         z0 = np.where(np.isnan(fixed), 0.0, fixed)
-        return Profile(np.asarray(z0, dtype=float), (), 0.0, 0.0, 0.0, 0.0)
+        return Profile(np.asarray(z0, dtype=float), (), 0.0, 0.0, 0.0, 0.0, 0.0)
     xy, s, f = _samples(pts, terrain.step_m)
     legs = np.diff(pts, axis=0)
     length = np.hypot(legs[:, 0], legs[:, 1])
@@ -309,6 +313,7 @@ def follow(
         z[vi],
         added,
         float(np.max(np.abs(err))),
+        float(np.max(np.abs(flown - z))),
         float(np.min(err)),
         float(max(0.0, grad.max())),
         float(max(0.0, -grad.min())),

@@ -142,7 +142,8 @@ def main() -> None:
         f"+{dem_s - flat_s:.2f} s, {t['items_added']} added"
     )
     print(
-        f"worst height error {t['worst_height_error_m']:.2f} m (tolerance {t['tolerance_m']:g}), "
+        f"worst height error {t['worst_height_error_m']:.2f} m (tolerance {t['tolerance_m']:g}; "
+        f"{t['worst_band_error_m']:.2f} m off the limited profile), "
         f"imaging {t['imaging_height_m'][0]:.1f}-{t['imaging_height_m'][1]:.1f} m above ground, "
         f"climb {t['max_climb_gradient']:.3f} (limit {t['climb_gradient_limit']:.3f}), "
         f"sink {t['max_sink_gradient']:.3f} (limit {t['sink_gradient_limit']:.3f})"

@@ -22,11 +22,6 @@ Surface = Callable[[np.ndarray, np.ndarray], np.ndarray]  # (east, north) -> hei
 _to_geo = pyproj.Transformer.from_crs(UTM, "EPSG:4326", always_xy=True)
 
 
-def slope(grade: float, base: float = 300.0) -> Surface:
-    """A plane rising `grade` (m per m) eastwards."""
-    return lambda e, n: base + grade * (e - E0)
-
-
 def ramp(grade: float, start: float = -450.0, base: float = 300.0) -> Surface:
     """Flat west of E0 + start (where the launch point is), then rising `grade` eastwards (a
     smooth bend 40 m wide between)."""

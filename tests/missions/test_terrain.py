@@ -248,7 +248,7 @@ def test_field_property_dem_and_tolerance(tmp_path: Path) -> None:
     _, narrow = _plan(field, None, terrain_tolerance_m=3.0)
     assert wide["settings"]["dem"]["source"] == "field property dem"
     assert wide["terrain"]["items_added"] < narrow["terrain"]["items_added"]
-    assert narrow["terrain"]["worst_height_error_m"] <= 3.0 + 1e-6
+    assert narrow["terrain"]["worst_band_error_m"] <= 3.0 + 1e-6
 
 
 def test_camera_spacing_is_for_the_band_floor(tmp_path: Path, field: Path) -> None:
