@@ -6,7 +6,9 @@ as yes/no or as integers and wraps headings to [0, 360); `PX4_STORES` says which
 as measured by reading back from PX4 SITL a mission with a value in every slot (the SITL tests
 do it again). Of a geofence it keeps positions, altitudes and param1 only, in the global frame.
 Everything else (positions as 1e7 integers, altitudes and other params as float32, every DO_
-command) comes back exactly. An autopilot that keeps everything (an echo) matches too.
+command) comes back exactly; so does the frame of a positional item, AMSL (0, read back over
+MISSION_ITEM_INT as 5: terrain following) or relative to home (3, as 6), its altitude a float32.
+An autopilot that keeps everything (an echo) matches too.
 
 `compare` takes a field as matching when it reads back as sent or as PX4 keeps what was sent,
 so it still catches every real difference: a coordinate, an altitude, a trigger distance, a

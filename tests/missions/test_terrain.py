@@ -368,3 +368,33 @@ def test_preview_draws_each_vehicles_profile(tmp_path: Path, field: Path, capsys
     code, err = _cli(capsys, field, "-o", flat)
     assert code == 0 and not (flat / "profile.json").exists()
     assert load_scene(flat).profiles == ()
+
+
+def test_amsl_mission_to_a_stand_in_reads_back_verified(tmp_path: Path, field: Path) -> None:
+    import socket
+    import threading
+
+    from missions.link.mavlink import upload_team
+    from missions.link.standin import serve
+
+    plan, _ = _plan(field, write_dem(tmp_path / "ridge.tif", ridge(40.0, 300.0)))
+    items = list(plan.vehicles[0].sorties[0])
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    stop = threading.Event()
+    got: list[dict] = []
+    th = threading.Thread(target=lambda: got.append(serve(1, port, quiet=True, stop=stop)))
+    th.start()
+    try:
+        (result,) = upload_team({1: items}, [f"udpin:127.0.0.1:{port}"], timeout_s=10.0)
+    finally:
+        stop.set()
+        th.join(timeout=10.0)
+    assert result.ok, result
+    (mission,) = got[0][1][0]
+    # the stand-in keeps what PX4 keeps: AMSL items in frame 5, altitudes as sent
+    wps = [it for it in mission if it.command == NAV_WAYPOINT]
+    assert {int(it.frame) for it in wps} == {5}
+    sent = [it.alt for it in items if it.command == NAV_WAYPOINT]
+    assert np.allclose([it.z for it in wps], sent, atol=1e-3)
