@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pyproj
 import rasterio
-from rasterio.transform import from_origin
+from affine import Affine
 
 # where to write (the tests make the example again elsewhere and compare)
 HERE = Path(os.environ.get("SWATHWING_EXAMPLE_DIR") or Path(__file__).resolve().parent)
@@ -51,7 +51,7 @@ def main() -> None:
         count=1,
         dtype="float32",
         crs=CRS,
-        transform=from_origin(*ORIGIN, PIXEL, PIXEL),
+        transform=Affine(PIXEL, 0.0, ORIGIN[0], 0.0, -PIXEL, ORIGIN[1]),
         nodata=-9999.0,
         compress="deflate",
         predictor=3,

@@ -31,6 +31,11 @@ What the items look like and why (measured PX4 behaviour in ../shared/px4-facts.
   check measures the glide over sqrt(|C - P|^2 - r^2) = D (FeasibilityChecker::
   checkFixedWindLandApproach). The transit ends on the line through C towards P, entering the
   orbit where that line meets the circle, so the polyline has no corner at C.
+- Terrain (`settings.terrain`, `--dem`): the sortie's entries go through `follow_terrain`:
+  altitudes AMSL (MAV_FRAME_GLOBAL) that keep the heights above the DEM's ground, waypoints added
+  on the legs where the line would leave the band (missions.terrain.follow), the takeoff item
+  where the climb reaches its clearance above the ground, the orbit and the land point at the
+  land point's ground. The item limit counts the added waypoints.
 - End 'rtl': NAV_RETURN_TO_LAUNCH (only for vehicles with MIS_TKO_LAND_REQ = 0: PX4 fixed wing
   refuses to arm on a mission without a landing by default).
 """

@@ -23,7 +23,7 @@ import pyproj
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import rasterio  # noqa: E402
-from rasterio.transform import from_origin  # noqa: E402
+from affine import Affine  # noqa: E402
 
 from geo.read import load  # noqa: E402
 from missions.build.check import enforce  # noqa: E402
@@ -62,7 +62,7 @@ def make(out: Path, pixel: float) -> tuple[Path, Path]:
             count=1,
             dtype="float32",
             crs=UTM,
-            transform=from_origin(x0, y1, pixel, pixel),
+            transform=Affine(pixel, 0.0, x0, 0.0, -pixel, y1),
             nodata=-9999.0,
             compress="deflate",
             predictor=3,

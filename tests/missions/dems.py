@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pyproj
 import rasterio
-from rasterio.transform import from_origin
+from affine import Affine
 
 UTM = "EPSG:32633"
 E0, N0 = 500_000.0, 5_000_000.0  # the field's centre
@@ -81,7 +81,7 @@ def write_dem(
         height=ny,
         count=1,
         dtype="float32",
-        transform=from_origin(x0, y1, size, size),
+        transform=Affine(size, 0.0, x0, 0.0, -size, y1),
         nodata=-9999.0,
         **kw,
     ) as ds:

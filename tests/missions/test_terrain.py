@@ -398,3 +398,22 @@ def test_amsl_mission_to_a_stand_in_reads_back_verified(tmp_path: Path, field: P
     assert {int(it.frame) for it in wps} == {5}
     sent = [it.alt for it in items if it.command == NAV_WAYPOINT]
     assert np.allclose([it.z for it in wps], sent, atol=1e-3)
+
+
+def test_vehicle_profile_sets_the_limits(tmp_path: Path, field: Path) -> None:
+    prof = tmp_path / "fleet.toml"
+    prof.write_text(
+        "[vehicles.slow-climber]\nairspeed_ms = 16.0\nmax_bank_deg = 30.0\n"
+        "endurance_min = 60.0\nclimb_rate_ms = 1.6\nsink_rate_ms = 0.8\n"
+        "max_landing_slope_deg = 2.0\n"
+    )
+    surface = ridge(70.0, 120.0)
+    dem = write_dem(tmp_path / "steep.tif", surface)
+    plan, info = _plan(field, dem, profile=str(prof), vehicle="slow-climber")
+    t = info["terrain"]
+    assert t["climb_gradient_limit"] == 0.1 and t["sink_gradient_limit"] == 0.05
+    assert t["max_climb_gradient"] <= 0.1 + 1e-6 and t["max_sink_gradient"] <= 0.05 + 1e-6
+    assert info["settings"]["climb_rate_ms"]["source"] == "vehicle 'slow-climber'"
+    for length, dz, h in _legs(plan.vehicles[0].sorties[0], surface):
+        assert -0.05 - 1e-6 <= dz / length <= 0.1 + 1e-6
+        assert h.min() >= H - TOL - 0.5
