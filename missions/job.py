@@ -142,7 +142,9 @@ def plan_job(
         )
     resolved = resolve_launches(job, launches, vehicles)
     if settings.terrain is not None:
-        settings = replace(settings, terrain=_bind_terrain(settings.terrain, job, resolved))
+        # turns reach about 3 R beyond the lanes' lead-ins and run-outs
+        reach = 3.0 * options.turn_radius + options.lead_in + settings.switch_distance_m + 50.0
+        settings = replace(settings, terrain=_bind_terrain(settings.terrain, job, reach))
     stacked = [settings.raised(k * altitude_step_m) for k in range(vehicles)]
     if landings:
         stacked = [
@@ -205,21 +207,16 @@ def plan_job(
     return plan
 
 
-def _bind_terrain(terrain: Terrain, job: LocalJob, launches: Sequence[tuple[Pose, str]]) -> Terrain:
-    """The terrain bound to the job's frame, with the DEM read once over the field, the launch
-    points and what the turns, takeoffs and landings around them need."""
+def _bind_terrain(terrain: Terrain, job: LocalJob, margin: float) -> Terrain:
+    """The terrain bound to the job's frame, the DEM under the fields and `margin` metres
+    around them (the turns) read at once, in a thread while the routes are planned; what lies
+    further out (launch points, transits, landings) is read when first sampled."""
     bound = terrain.on(job.frame)
     assert bound.ground is not None
-    field = unary_union([*job.fields, *job.nofly])
-    # turns, lead-ins, takeoff climbs and landing patterns reach about this far out (further
-    # points are read when first needed)
-    margin = 600.0
-    minx, miny, maxx, maxy = field.bounds
-    xs = [minx, maxx, *(p[0] for p, _ in launches)]
-    ys = [miny, maxy, *(p[1] for p, _ in launches)]
-    x0, x1, y0, y1 = min(xs) - margin, max(xs) + margin, min(ys) - margin, max(ys) + margin
-    gx, gy = np.meshgrid(np.linspace(x0, x1, 9), np.linspace(y0, y1, 9))
-    # read while the planner plans the routes
+    minx, miny, maxx, maxy = unary_union([*job.fields, *job.nofly]).bounds
+    gx, gy = np.meshgrid(
+        np.linspace(minx - margin, maxx + margin, 9), np.linspace(miny - margin, maxy + margin, 9)
+    )
     bound.ground.prefetch(gx.ravel(), gy.ravel(), background=True)
     return bound
 

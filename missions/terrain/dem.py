@@ -30,7 +30,7 @@ INSIDE, OUTSIDE, NODATA = 0, 1, 2
 """What `Dem.sample` says of each point: a height, outside the raster, on nodata."""
 
 # A window of at most this many pixels is read on its own while a prefetch runs.
-_SMALL_READ = 4_000_000
+_SMALL_READ = 1_000_000
 # Metres per degree of latitude (WGS84, mean) for the resolution of a geographic DEM.
 _M_PER_DEG = 111_132.0
 
@@ -73,9 +73,11 @@ class Dem:
     datum: str
     scale: float = 1.0
     offset: float = 0.0
-    _window: tuple[int, int] = field(default=(0, 0), repr=False)  # row, col of the cache
-    _data: np.ndarray | None = field(default=None, repr=False)
-    _mask: np.ndarray | None = field(default=None, repr=False)
+    # windows read so far: (row, col, heights, nodata mask); a point is sampled from the
+    # first that holds its four pixels, and what none holds is read as one more window
+    _windows: list[tuple[int, int, np.ndarray, np.ndarray]] = field(
+        default_factory=list, repr=False
+    )
     _reading: threading.Thread | None = field(default=None, repr=False)
     _failed: BaseException | None = field(default=None, repr=False)
 
@@ -132,20 +134,9 @@ class Dem:
             failed, self._failed = self._failed, None
             raise failed
 
-    def _ensure(self, r0: int, r1: int, c0: int, c1: int) -> None:
-        """Hold rows r0..r1 and columns c0..c1 (inclusive) in the cache, reading if needed."""
-        self._wait()
-        self._grow(r0, r1, c0, c1)
-
-    def _grow(self, r0: int, r1: int, c0: int, c1: int) -> None:
-        if self._data is not None:
-            wr, wc = self._window
-            h, w = self._data.shape
-            if r0 >= wr and c0 >= wc and r1 < wr + h and c1 < wc + w:
-                return
-            r0, c0 = min(r0, wr), min(c0, wc)
-            r1, c1 = max(r1, wr + h - 1), max(c1, wc + w - 1)
-        self._window, (self._data, self._mask) = (r0, c0), self._read(r0, r1, c0, c1)
+    def _add(self, r0: int, r1: int, c0: int, c1: int) -> None:
+        """Read rows r0..r1 and columns c0..c1 (inclusive) as one more window."""
+        self._windows.append((r0, c0, *self._read(r0, r1, c0, c1)))
 
     def _read(self, r0: int, r1: int, c0: int, c1: int) -> tuple[np.ndarray, np.ndarray]:
         """Heights and nodata mask of rows r0..r1, columns c0..c1 (inclusive)."""
@@ -172,13 +163,14 @@ class Dem:
         r0 = int(np.clip(np.floor(row[ok].min()) - 1, 0, self.height - 1))
         r1 = int(np.clip(np.ceil(row[ok].max()) + 1, 0, self.height - 1))
         if not background:
-            self._ensure(r0, r1, c0, c1)
+            self._wait()
+            self._add(r0, r1, c0, c1)
             return
         self._wait()
 
         def read() -> None:
             try:
-                self._grow(r0, r1, c0, c1)
+                self._add(r0, r1, c0, c1)
             except BaseException as e:  # handed to the first sample
                 self._failed = e
 
@@ -198,26 +190,41 @@ class Dem:
         fc, fr = col[inside] - 0.5, row[inside] - 0.5
         i0 = np.clip(np.floor(fc), 0, self.width - 2).astype(np.intp)
         j0 = np.clip(np.floor(fr), 0, self.height - 2).astype(np.intp)
-        r0, r1 = int(j0.min()), int(j0.max()) + 1
-        c0, c1 = int(i0.min()), int(i0.max()) + 1
+        tc = np.clip(fc - i0, 0.0, 1.0)
+        tr = np.clip(fr - j0, 0.0, 1.0)
+        h = np.full(len(i0), np.nan)
+        bad = np.zeros(len(i0), dtype=bool)
+        todo = np.ones(len(i0), dtype=bool)
+        r0, r1, c0, c1 = int(j0.min()), int(j0.max()) + 1, int(i0.min()), int(i0.max()) + 1
         if (
             self._reading is not None
             and self._reading.is_alive()
             and (r1 - r0 + 1) * (c1 - c0 + 1) <= _SMALL_READ
         ):
             # a few points (the launch, the landing) while the big read is under way
-            (wr, wc), (d, m) = (r0, c0), self._read(r0, r1, c0, c1)
+            self._windows.insert(0, (r0, c0, *self._read(r0, r1, c0, c1)))
         else:
-            self._ensure(r0, r1, c0, c1)
-            assert self._data is not None and self._mask is not None
-            (wr, wc), d, m = self._window, self._data, self._mask
-        tc = np.clip(fc - i0, 0.0, 1.0)
-        tr = np.clip(fr - j0, 0.0, 1.0)
-        r, c = j0 - wr, i0 - wc
-        bad = m[r, c] | m[r, c + 1] | m[r + 1, c] | m[r + 1, c + 1]
-        top = d[r, c] * (1 - tc) + d[r, c + 1] * tc
-        bottom = d[r + 1, c] * (1 - tc) + d[r + 1, c + 1] * tc
-        h = (top * (1 - tr) + bottom * tr).astype(np.float64)
+            self._wait()
+        for attempt in range(2):
+            for wr, wc, d, m in self._windows:
+                hh, ww = d.shape
+                r, c = j0 - wr, i0 - wc
+                here = todo & (r >= 0) & (c >= 0) & (r + 1 < hh) & (c + 1 < ww)
+                if not here.any():
+                    continue
+                r, c, t, u = r[here], c[here], tc[here], tr[here]
+                bad[here] = m[r, c] | m[r, c + 1] | m[r + 1, c] | m[r + 1, c + 1]
+                top = d[r, c] * (1 - t) + d[r, c + 1] * t
+                bottom = d[r + 1, c] * (1 - t) + d[r + 1, c + 1] * t
+                h[here] = top * (1 - u) + bottom * u
+                todo &= ~here
+                if not todo.any():
+                    break
+            if not todo.any() or attempt:
+                break
+            # what no window holds: one more window over those points
+            rows, cols = j0[todo], i0[todo]
+            self._add(int(rows.min()), int(rows.max()) + 1, int(cols.min()), int(cols.max()) + 1)
         z[inside] = np.where(bad, np.nan, h)
         status[inside] = np.where(bad, NODATA, INSIDE)
         return z, status

@@ -54,6 +54,7 @@ class Terrain:
     sink_rate_ms: float = rules.SINK_RATE_MS
     max_landing_slope_deg: float = rules.LANDING_SLOPE_MAX_DEG
     ground: Ground | None = field(default=None, compare=False, repr=False)
+    _takeoffs: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for name in ("tolerance_m", "climb_rate_ms", "sink_rate_ms", "max_landing_slope_deg"):
@@ -63,7 +64,7 @@ class Terrain:
 
     def on(self, frame: LocalFrame) -> Terrain:
         """These settings bound to a job's local frame."""
-        return replace(self, ground=Ground(self.dem, frame))
+        return replace(self, ground=Ground(self.dem, frame), _takeoffs={})
 
     @property
     def step_m(self) -> float:
@@ -89,6 +90,14 @@ class Terrain:
 
         The takeoff item stands where the climb first reaches the clearance above the ground
         under it; TerrainError if the ground ahead rises into the climb."""
+        key = (tuple(launch), clearance_m, climb_deg)
+        if key not in self._takeoffs:
+            self._takeoffs[key] = self._takeoff(launch, clearance_m, climb_deg)
+        return self._takeoffs[key]
+
+    def _takeoff(
+        self, launch: tuple[float, float, float], clearance_m: float, climb_deg: float
+    ) -> tuple[float, float, float]:
         g = self._ground()
         x0, y0, hd = launch
         tan = math.tan(math.radians(climb_deg))
