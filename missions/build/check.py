@@ -25,7 +25,7 @@ from missions.terrain.imaging import positional_alts, span_heights, strip
 from planner.tolerance import LENGTH_EPS
 
 # Stations along imaging legs where the footprint's width follows the flown height (m).
-TERRAIN_STATION_M = 10.0
+TERRAIN_STATION_M = 25.0
 
 
 def check_missions(

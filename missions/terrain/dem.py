@@ -73,11 +73,9 @@ class Dem:
     datum: str
     scale: float = 1.0
     offset: float = 0.0
-    # windows read so far: (row, col, heights, nodata mask); a point is sampled from the
-    # first that holds its four pixels, and what none holds is read as one more window
-    _windows: list[tuple[int, int, np.ndarray, np.ndarray]] = field(
-        default_factory=list, repr=False
-    )
+    # windows read so far: (row, col, heights with NaN for nodata); a point is sampled from
+    # the first that holds its four pixels, and what none holds is read as one more window
+    _windows: list[tuple[int, int, np.ndarray]] = field(default_factory=list, repr=False)
     _reading: threading.Thread | None = field(default=None, repr=False)
     _failed: BaseException | None = field(default=None, repr=False)
 
@@ -136,20 +134,21 @@ class Dem:
 
     def _add(self, r0: int, r1: int, c0: int, c1: int) -> None:
         """Read rows r0..r1 and columns c0..c1 (inclusive) as one more window."""
-        self._windows.append((r0, c0, *self._read(r0, r1, c0, c1)))
+        self._windows.append((r0, c0, self._read(r0, r1, c0, c1)))
 
-    def _read(self, r0: int, r1: int, c0: int, c1: int) -> tuple[np.ndarray, np.ndarray]:
-        """Heights and nodata mask of rows r0..r1, columns c0..c1 (inclusive)."""
+    def _read(self, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+        """Heights of rows r0..r1, columns c0..c1 (inclusive), NaN where the mask of the
+        masked read (nodata, or outside the raster's valid data) says there is none."""
         rio = _rasterio()
         from rasterio.windows import Window
 
         with rio.open(self.path) as ds:
             band = ds.read(1, window=Window(c0, r0, c1 - c0 + 1, r1 - r0 + 1), masked=True)
         data = np.asarray(band.data, dtype=np.float32)
-        mask = np.ma.getmaskarray(band) | ~np.isfinite(data)
         if self.scale != 1.0 or self.offset != 0.0:
-            data = data * self.scale + self.offset
-        return data, mask
+            data = data * np.float32(self.scale) + np.float32(self.offset)
+        data[np.ma.getmaskarray(band)] = np.nan
+        return data
 
     def prefetch(self, x: np.ndarray, y: np.ndarray, background: bool = False) -> None:
         """Read once the window that covers these points (DEM CRS); `background`: in a thread
@@ -193,7 +192,6 @@ class Dem:
         tc = np.clip(fc - i0, 0.0, 1.0)
         tr = np.clip(fr - j0, 0.0, 1.0)
         h = np.full(len(i0), np.nan)
-        bad = np.zeros(len(i0), dtype=bool)
         todo = np.ones(len(i0), dtype=bool)
         r0, r1, c0, c1 = int(j0.min()), int(j0.max()) + 1, int(i0.min()), int(i0.max()) + 1
         if (
@@ -202,20 +200,22 @@ class Dem:
             and (r1 - r0 + 1) * (c1 - c0 + 1) <= _SMALL_READ
         ):
             # a few points (the launch, the landing) while the big read is under way
-            self._windows.insert(0, (r0, c0, *self._read(r0, r1, c0, c1)))
+            self._windows.insert(0, (r0, c0, self._read(r0, r1, c0, c1)))
         else:
             self._wait()
         for attempt in range(2):
-            for wr, wc, d, m in self._windows:
+            for wr, wc, d in self._windows:
                 hh, ww = d.shape
                 r, c = j0 - wr, i0 - wc
                 here = todo & (r >= 0) & (c >= 0) & (r + 1 < hh) & (c + 1 < ww)
                 if not here.any():
                     continue
-                r, c, t, u = r[here], c[here], tc[here], tr[here]
-                bad[here] = m[r, c] | m[r, c + 1] | m[r + 1, c] | m[r + 1, c + 1]
-                top = d[r, c] * (1 - t) + d[r, c + 1] * t
-                bottom = d[r + 1, c] * (1 - t) + d[r + 1, c + 1] * t
+                flat = d.ravel()
+                k = r[here] * ww + c[here]
+                t, u = tc[here], tr[here]
+                # a nodata pixel among the four (NaN) leaves the point without a height
+                top = flat[k] * (1 - t) + flat[k + 1] * t
+                bottom = flat[k + ww] * (1 - t) + flat[k + ww + 1] * t
                 h[here] = top * (1 - u) + bottom * u
                 todo &= ~here
                 if not todo.any():
@@ -225,7 +225,8 @@ class Dem:
             # what no window holds: one more window over those points
             rows, cols = j0[todo], i0[todo]
             self._add(int(rows.min()), int(rows.max()) + 1, int(cols.min()), int(cols.max()) + 1)
-        z[inside] = np.where(bad, np.nan, h)
+        bad = np.isnan(h)
+        z[inside] = h
         status[inside] = np.where(bad, NODATA, INSIDE)
         return z, status
 

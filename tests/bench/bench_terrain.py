@@ -125,6 +125,13 @@ def main() -> None:
     ap.add_argument("--pixel", type=float, default=1.0, help="DEM pixel (m)")
     ap.add_argument("--spacing", type=float, default=50.0, help="lane spacing (m)")
     ap.add_argument("--dir", type=Path, help="where the DEM is made (and kept)")
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="plan each way this many times, alternately: the "
+        "fastest of each counts (a shared machine's load comes and goes)",
+    )
     args = ap.parse_args()
     work = args.dir or Path(tempfile.mkdtemp(prefix="bench-terrain-"))
     work.mkdir(parents=True, exist_ok=True)
@@ -133,9 +140,18 @@ def main() -> None:
     print(
         f"DEM {dem} ({dem.stat().st_size / 1e6:.1f} MB) ready in {time.perf_counter() - t0:.1f} s"
     )
-    flat_s, flat = run(field, None, args.spacing, work / "out-flat")
-    dem_s, info = run(field, dem, args.spacing, work / "out-dem")
+    flats, dems = [], []
+    for _ in range(max(1, args.repeat)):
+        flat_s, flat = run(field, None, args.spacing, work / "out-flat")
+        flats.append(flat_s)
+        # a new Dem each run: nothing is kept from the last one
+        dem_s, info = run(field, dem, args.spacing, work / "out-dem")
+        dems.append(dem_s)
+    flat_s, dem_s = min(flats), min(dems)
     t = info["terrain"]
+    if len(flats) > 1:
+        pairs = zip(flats, dems, strict=True)
+        print("runs without / with: " + ", ".join(f"{a:.2f}/{b:.2f}" for a, b in pairs))
     print(f"without DEM {flat_s:.2f} s, {flat['vehicles'][0]['items']} items")
     print(
         f"with DEM    {dem_s:.2f} s, {info['vehicles'][0]['items']} items: "
