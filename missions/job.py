@@ -24,7 +24,7 @@ from missions.files.mission import write_plan, write_waypoints
 from missions.item import NAV_LAND, MissionItem
 from missions.preview import render_png
 from missions.terrain import Profile, Terrain
-from missions.terrain.imaging import terrain_profile
+from missions.terrain.imaging import terrain_profile, terrain_summary
 from planner.coverage import union_cells
 from planner.path import Pose
 from planner.plan import Coverage, PlanOptions, plan_coverage
@@ -191,7 +191,9 @@ def plan_job(
         switch=settings.switch_distance_m,
         trigger=settings.trigger_distance_m,
         ground=None if settings.terrain is None else settings.terrain.ground,
-        spacing_height=None if settings.terrain is None else floor_height(settings),
+        spacing_height=None
+        if settings.terrain is None
+        else settings.altitude_m - settings.terrain.tolerance_m,
     )
     plan = JobPlan(
         job,
@@ -219,13 +221,6 @@ def _bind_terrain(terrain: Terrain, job: LocalJob, margin: float) -> Terrain:
     )
     bound.ground.prefetch(gx.ravel(), gy.ravel(), background=True)
     return bound
-
-
-def floor_height(settings: MissionSettings) -> float:
-    """With terrain, the lowest height above the ground the band lets the survey fly at: what
-    the lane spacing and trigger distance are for (`missions.settings`)."""
-    assert settings.terrain is not None
-    return settings.altitude_m - settings.terrain.tolerance_m
 
 
 def _field_team(
@@ -422,50 +417,10 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
         "vehicles": vehicles,
     }
     if settings.terrain is not None:
-        _terrain_summary(plan, out, used or {})
+        out["terrain"] = terrain_summary(
+            settings, plan.check, plan.vehicles, out["vehicles"], used or {}
+        )
     return out
-
-
-def _terrain_summary(plan: JobPlan, info: dict, used: dict) -> None:
-    """summary.json's terrain figures: the DEM and datum, the band, what it cost in items, the
-    height above the ground and GSD along imaging legs, the worst height error and gradients."""
-    settings = plan.settings
-    terrain = settings.terrain
-    assert terrain is not None and terrain.ground is not None
-    climb, sink = terrain.gradients(settings.airspeed_ms)
-    lo, hi = plan.check.get("imaging_height_m", (settings.altitude_m, settings.altitude_m))
-    t: dict = {
-        "dem": terrain.dem.path,
-        "vertical_datum": terrain.dem.datum,
-        "altitude_frame": "AMSL (MAV_FRAME_GLOBAL): ground height from the DEM + height above it",
-        "resolution_m": round(terrain.dem.resolution_m, 3),
-        "step_m": round(terrain.step_m, 3),
-        "height_above_ground_m": round(settings.altitude_m, 2),
-        "tolerance_m": round(terrain.tolerance_m, 2),
-        "climb_gradient_limit": round(climb, 4),
-        "sink_gradient_limit": round(sink, 4),
-        "imaging_height_m": [round(lo, 2), round(hi, 2)],
-    }
-    if "gsd_cm" in used:
-        gsd = used["gsd_cm"]["value"] / settings.altitude_m
-        t["gsd_cm"] = [round(lo * gsd, 3), round(hi * gsd, 3)]
-    profiles = [p for v in plan.vehicles for p in v.profiles]
-    t["items_added"] = sum(len(p.added) for p in profiles)
-    # against ground + height (larger than the tolerance only where the limits raised it)
-    t["worst_height_error_m"] = round(max(p.worst_error_m for p in profiles), 2)
-    # against the rate-limited profile: the band
-    t["worst_band_error_m"] = round(max(p.worst_band_m for p in profiles), 2)
-    t["lowest_below_wanted_m"] = round(min(p.lowest_m for p in profiles), 2)
-    t["max_climb_gradient"] = round(max(p.climb for p in profiles), 4)
-    t["max_sink_gradient"] = round(max(p.sink for p in profiles), 4)
-    info["terrain"] = t
-    g = terrain.ground
-    for v, entry in zip(plan.vehicles, info["vehicles"], strict=True):
-        entry["terrain"] = {
-            "items_added": sum(len(p.added) for p in v.profiles),
-            "worst_height_error_m": round(max(p.worst_error_m for p in v.profiles), 2),
-            "launch_ground_m": round(g.height(v.launch[0], v.launch[1], "the launch point"), 2),
-        }
 
 
 def _per_vehicle(plan: JobPlan) -> list[list[dict]]:

@@ -99,3 +99,48 @@ def terrain_profile(vehicles: Sequence[Any], frame: LocalFrame, ground: Ground) 
             vid = v.id if len(v.sorties) == 1 else f"{v.id}.{j + 1}"
             out.append({"id": vid, **flight_profile(items, frame, v.launch[:2], ground)})
     return {"vehicles": out}
+
+
+def terrain_summary(
+    settings: Any, check: dict, vehicles: Sequence[Any], entries: Sequence[dict], used: dict
+) -> dict:
+    """summary.json's `terrain`: the DEM and datum, the band, what it cost in items, the
+    height above the ground and GSD along imaging legs, the worst height error and gradients;
+    adds a `terrain` entry to each vehicle's summary entry (`entries`). `settings` are the
+    job's MissionSettings, `vehicles` its VehiclePlans (their profiles and launch points)."""
+    terrain = settings.terrain
+    assert terrain is not None and terrain.ground is not None
+    climb, sink = terrain.gradients(settings.airspeed_ms)
+    lo, hi = check.get("imaging_height_m", (settings.altitude_m, settings.altitude_m))
+    t: dict = {
+        "dem": terrain.dem.path,
+        "vertical_datum": terrain.dem.datum,
+        "altitude_frame": "AMSL (MAV_FRAME_GLOBAL): ground height from the DEM + height above it",
+        "resolution_m": round(terrain.dem.resolution_m, 3),
+        "step_m": round(terrain.step_m, 3),
+        "height_above_ground_m": round(settings.altitude_m, 2),
+        "tolerance_m": round(terrain.tolerance_m, 2),
+        "climb_gradient_limit": round(climb, 4),
+        "sink_gradient_limit": round(sink, 4),
+        "imaging_height_m": [round(lo, 2), round(hi, 2)],
+    }
+    if "gsd_cm" in used:
+        gsd = used["gsd_cm"]["value"] / settings.altitude_m
+        t["gsd_cm"] = [round(lo * gsd, 3), round(hi * gsd, 3)]
+    profiles = [p for v in vehicles for p in v.profiles]
+    t["items_added"] = sum(len(p.added) for p in profiles)
+    # against ground + height (larger than the tolerance only where the limits raised it)
+    t["worst_height_error_m"] = round(max(p.worst_error_m for p in profiles), 2)
+    # against the rate-limited profile: the band
+    t["worst_band_error_m"] = round(max(p.worst_band_m for p in profiles), 2)
+    t["lowest_below_wanted_m"] = round(min(p.lowest_m for p in profiles), 2)
+    t["max_climb_gradient"] = round(max(p.climb for p in profiles), 4)
+    t["max_sink_gradient"] = round(max(p.sink for p in profiles), 4)
+    g = terrain.ground
+    for v, entry in zip(vehicles, entries, strict=True):
+        entry["terrain"] = {
+            "items_added": sum(len(p.added) for p in v.profiles),
+            "worst_height_error_m": round(max(p.worst_error_m for p in v.profiles), 2),
+            "launch_ground_m": round(g.height(v.launch[0], v.launch[1], "the launch point"), 2),
+        }
+    return t
