@@ -433,6 +433,7 @@ def _add_plan(sub: Any) -> None:
             "plan examples/riverina-team.geojson -o out-team --vehicles 3",
             "plan examples/riverina-team.geojson examples/riverina-cells.geojson -o out-drawn",
             "plan examples/farm-convex.geojson -o out-sorties --endurance 20",
+            "plan field.geojson -o out --dem dem.tif --terrain-tolerance 5",
             "plan field.geojson -o out --launch -34.62,146.05,90 --end rtl --max-items 1000",
         ),
         formatter_class=_Help,
