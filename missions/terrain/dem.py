@@ -61,7 +61,9 @@ def vertical_datum(crs: pyproj.CRS) -> str:
 
 @dataclass
 class Dem:
-    """An opened DEM: its CRS, geotransform and nodata, and a cache of the window read so far."""
+    """An opened DEM: its CRS, geotransform and nodata, and the windows of it read so far.
+
+    Heights are taken in metres (a vertical unit other than the metre is not converted)."""
 
     path: str
     crs: pyproj.CRS
@@ -161,11 +163,10 @@ class Dem:
         c1 = int(np.clip(np.ceil(col[ok].max()) + 1, 0, self.width - 1))
         r0 = int(np.clip(np.floor(row[ok].min()) - 1, 0, self.height - 1))
         r1 = int(np.clip(np.ceil(row[ok].max()) + 1, 0, self.height - 1))
+        self._wait()
         if not background:
-            self._wait()
             self._add(r0, r1, c0, c1)
             return
-        self._wait()
 
         def read() -> None:
             try:
