@@ -48,7 +48,7 @@ def _plan(field: Path, dem: Path | None, **choices):
         field_dir=field.parent,
     )
     plan = plan_job(job, r.options, r.settings, vehicles=r.vehicles)
-    enforce(plan.check)
+    enforce(plan.check, landing=r.settings.end == "land")
     return plan, summary(plan, r.used)
 
 
@@ -417,3 +417,26 @@ def test_vehicle_profile_sets_the_limits(tmp_path: Path, field: Path) -> None:
     for length, dz, h in _legs(plan.vehicles[0].sorties[0], surface):
         assert -0.05 - 1e-6 <= dz / length <= 0.1 + 1e-6
         assert h.min() >= H - TOL - 0.5
+
+
+def test_sorties_count_the_added_waypoints(tmp_path: Path, field: Path) -> None:
+    dem = write_dem(tmp_path / "ridge.tif", ridge(40.0, 100.0))
+    plan, info = _plan(field, dem, max_items=45)
+    sorties = plan.vehicles[0].sorties
+    assert len(sorties) > 1
+    assert all(len(s) <= 45 for s in sorties)
+    assert sum(len(p.added) for p in plan.vehicles[0].profiles) == info["terrain"]["items_added"]
+    assert info["terrain"]["items_added"] > 0
+    for items in sorties:
+        assert [it.command for it in items].count(NAV_TAKEOFF) == 1
+        assert items[-1].command == NAV_LAND
+    # every transect flown once, over the sorties
+    assert sum(len(_imaging_runs(s)) for s in sorties) == len(plan.vehicles[0].route.transects)
+
+
+def test_return_to_launch_end_follows_the_terrain_to_the_end(tmp_path: Path, field: Path) -> None:
+    surface = ramp(0.08)
+    plan, _ = _plan(field, write_dem(tmp_path / "slope.tif", surface), end="rtl")
+    (items,) = plan.vehicles[0].sorties
+    heights = np.concatenate([h for _, _, h in _legs(items, surface)])
+    assert heights.min() >= H - TOL - 0.1 and heights.max() <= H + TOL + 0.1
