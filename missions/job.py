@@ -23,6 +23,8 @@ from missions.files.drawing import plan_geojson, plan_kml
 from missions.files.mission import write_plan, write_waypoints
 from missions.item import NAV_LAND, MissionItem
 from missions.preview import render_png
+from missions.terrain import Profile, Terrain
+from missions.terrain.imaging import terrain_profile, terrain_summary
 from planner.coverage import union_cells
 from planner.path import Pose
 from planner.plan import Coverage, PlanOptions, plan_coverage
@@ -42,6 +44,7 @@ class VehiclePlan:
     route: Route
     sorties: tuple[tuple[MissionItem, ...], ...]
     altitude_m: float  # survey altitude (a team's vehicles may be stacked)
+    profiles: tuple[Profile, ...] = ()  # with terrain: each sortie's altitude profile
 
     def files(self, suffix: str) -> list[str]:
         """File names of this vehicle's missions with this suffix."""
@@ -138,6 +141,10 @@ def plan_job(
             "give one for all of them or one per vehicle"
         )
     resolved = resolve_launches(job, launches, vehicles)
+    if settings.terrain is not None:
+        # turns reach about 3 R beyond the lanes' lead-ins and run-outs
+        reach = 3.0 * options.turn_radius + options.lead_in + settings.switch_distance_m + 50.0
+        settings = replace(settings, terrain=_bind_terrain(settings.terrain, job, reach))
     stacked = [settings.raised(k * altitude_step_m) for k in range(vehicles)]
     if landings:
         stacked = [
@@ -163,11 +170,16 @@ def plan_job(
     plans = []
     for k, ((launch, source), route, s) in enumerate(zip(resolved, routes, stacked, strict=True)):
         report("missions", k, len(routes))
+        profiles: list[Profile] = []
         try:
-            sorties = build_sorties(route, job.frame, s, launch, nofly=list(job.nofly) or None)
+            sorties = build_sorties(
+                route, job.frame, s, launch, nofly=list(job.nofly) or None, profiles=profiles
+            )
         except MissionError as e:
             raise MissionError(f"vehicle {k + 1}: {e}") from None
-        plans.append(VehiclePlan(k + 1, launch, source, route, tuple(sorties), s.altitude_m))
+        plans.append(
+            VehiclePlan(k + 1, launch, source, route, tuple(sorties), s.altitude_m, tuple(profiles))
+        )
     report("checks", 0, 1)
     check = check_missions(
         [s for v in plans for s in v.sorties],
@@ -178,6 +190,10 @@ def plan_job(
         nofly=job.nofly,
         switch=settings.switch_distance_m,
         trigger=settings.trigger_distance_m,
+        ground=None if settings.terrain is None else settings.terrain.ground,
+        spacing_height=None
+        if settings.terrain is None
+        else settings.altitude_m - settings.terrain.tolerance_m,
     )
     plan = JobPlan(
         job,
@@ -191,6 +207,20 @@ def plan_job(
         team,
     )
     return plan
+
+
+def _bind_terrain(terrain: Terrain, job: LocalJob, margin: float) -> Terrain:
+    """The terrain bound to the job's frame, the DEM under the fields and `margin` metres
+    around them (the turns) read at once, in a thread while the routes are planned; what lies
+    further out (launch points, transits, landings) is read when first sampled."""
+    bound = terrain.on(job.frame)
+    assert bound.ground is not None
+    minx, miny, maxx, maxy = unary_union([*job.fields, *job.nofly]).bounds
+    gx, gy = np.meshgrid(
+        np.linspace(minx - margin, maxx + margin, 9), np.linspace(miny - margin, maxy + margin, 9)
+    )
+    bound.ground.prefetch(gx.ravel(), gy.ravel(), background=True)
+    return bound
 
 
 def _field_team(
@@ -358,7 +388,7 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
             # vehicle k flies this much higher than vehicle k - 1 (0: all at one altitude)
             "altitude_step_m": round(plan.team["altitude_step_m"], 2),
         }
-    return {
+    out = {
         "field": ", ".join(plan.job.field_names),
         "strategy": opts.strategy,
         "lane_spacing_m": round(opts.spacing, 3),
@@ -386,6 +416,11 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
         "settings": used or {},
         "vehicles": vehicles,
     }
+    if settings.terrain is not None:
+        out["terrain"] = terrain_summary(
+            settings, plan.check, plan.vehicles, out["vehicles"], used or {}
+        )
+    return out
 
 
 def _per_vehicle(plan: JobPlan) -> list[list[dict]]:
@@ -409,7 +444,14 @@ def write_outputs(
     with OutputDir(out_dir) as stage:
         for v in plan.vehicles:
             home_lon, home_lat = frame.to_geo(np.array([v.launch[0]]), np.array([v.launch[1]]))
-            home = (float(home_lat[0]), float(home_lon[0]), 0.0)
+            terrain = plan.settings.terrain
+            # with terrain the altitudes are AMSL: home at the launch point's ground height
+            home_alt = (
+                0.0
+                if terrain is None or terrain.ground is None
+                else terrain.ground.height(v.launch[0], v.launch[1], "the launch point")
+            )
+            home = (float(home_lat[0]), float(home_lon[0]), home_alt)
             files = zip(v.sorties, v.files(".plan"), v.files(".waypoints"), strict=True)
             for j, (items, pf, wf) in enumerate(files):
                 write_plan(
@@ -463,6 +505,9 @@ def write_outputs(
             (stage / "cells.geojson").write_text(json.dumps(split))
         (stage / "plan.kml").write_text(plan_kml(frame, **kw))
         (stage / "summary.json").write_text(json.dumps(info, indent=1) + "\n")
+        if plan.settings.terrain is not None and plan.settings.terrain.ground is not None:
+            profile = terrain_profile(plan.vehicles, frame, plan.settings.terrain.ground)
+            (stage / "profile.json").write_text(json.dumps(profile) + "\n")
         if preview:
             report("preview", 0, 1)
             render_png(stage)

@@ -162,13 +162,20 @@ def _choices(args: argparse.Namespace) -> Choices:
         glide_slope_deg=args.glide_slope,
         max_items=args.max_items,
         photos_in_turns=args.photos_in_turns,
+        dem=args.dem,
+        terrain_tolerance_m=args.terrain_tolerance,
     )
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plan missions for the job and write them to the output directory."""
     job = load(args.files)
-    resolved = resolve(_choices(args), job.field_properties[0], drawn_cells=len(job.cells))
+    resolved = resolve(
+        _choices(args),
+        job.field_properties[0],
+        drawn_cells=len(job.cells),
+        field_dir=Path(args.files[0]).parent,
+    )
     options, settings, used = resolved.options, resolved.settings, resolved.used
     launches = []
     for text in args.launch:
@@ -295,6 +302,20 @@ def _print_summary(info: dict, out: str) -> None:
             f"no-fly zones cover {100 * info['nofly_field_fraction']:.2f} % of the field (not "
             f"imaged); coverage of the rest {100 * info['coverage_outside_nofly_fraction']:.2f} %"
         )
+    if "terrain" in info:
+        t = info["terrain"]
+        lo, hi = t["imaging_height_m"]
+        gsd = f", GSD {t['gsd_cm'][0]:.2f}-{t['gsd_cm'][1]:.2f} cm/px" if "gsd_cm" in t else ""
+        print(
+            f"terrain: {t['height_above_ground_m']:g} m above the ground +- {t['tolerance_m']:g} m "
+            f"(altitudes AMSL; datum {t['vertical_datum']}); imaging legs {lo:.1f}-{hi:.1f} m "
+            f"above the ground{gsd}; {t['items_added']} waypoints added, worst height error "
+            f"{t['worst_height_error_m']:.1f} m ({t['worst_band_error_m']:.1f} m off the "
+            "climb- and sink-limited profile), steepest climb "
+            f"{100 * t['max_climb_gradient']:.1f} % (limit {100 * t['climb_gradient_limit']:.1f}), "
+            "descent "
+            f"{100 * t['max_sink_gradient']:.1f} % (limit {100 * t['sink_gradient_limit']:.1f})"
+        )
     print()
     print(_table(info))
     for v in info["vehicles"]:
@@ -412,6 +433,7 @@ def _add_plan(sub: Any) -> None:
             "plan examples/riverina-team.geojson -o out-team --vehicles 3",
             "plan examples/riverina-team.geojson examples/riverina-cells.geojson -o out-drawn",
             "plan examples/farm-convex.geojson -o out-sorties --endurance 20",
+            "plan field.geojson -o out --dem dem.tif --terrain-tolerance 5",
             "plan field.geojson -o out --launch -34.62,146.05,90 --end rtl --max-items 1000",
         ),
         formatter_class=_Help,
@@ -590,6 +612,21 @@ def _add_plan(sub: Any) -> None:
         help=f"mission size of the autopilot ({rules.MAX_ITEMS} on most PX4 boards, 1000 on some)",
     )
     g.add_argument("--photos-in-turns", action="store_true", help="keep the camera on in turns")
+    g = p.add_argument_group("terrain following")
+    g.add_argument(
+        "--dem",
+        metavar="FILE",
+        help='a digital elevation model (GeoTIFF, any CRS; SRTM 1", Copernicus GLO-30): the '
+        "altitudes become heights above its ground, sent AMSL (needs the terrain extra); "
+        "default: the field's dem property",
+    )
+    g.add_argument(
+        "--terrain-tolerance",
+        type=_positive,
+        metavar="M",
+        help="with --dem: a waypoint is added where the line between two would fly more than M "
+        f"above or below the wanted height ({rules.TERRAIN_TOLERANCE_M:g})",
+    )
     p.add_argument("--json", action="store_true", help="also print summary.json on stdout")
     p.add_argument("--no-preview", action="store_true", help="do not draw preview.png")
     p.add_argument(
