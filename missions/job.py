@@ -22,7 +22,6 @@ from missions.files.atomic import OutputDir
 from missions.files.drawing import plan_geojson, plan_kml
 from missions.files.mission import write_plan, write_waypoints
 from missions.item import NAV_LAND, MissionItem
-from missions.preview import render_png
 from planner.coverage import union_cells
 from planner.path import Pose
 from planner.plan import Coverage, PlanOptions, plan_coverage
@@ -397,9 +396,10 @@ def _per_vehicle(plan: JobPlan) -> list[list[dict]]:
 
 
 def write_outputs(
-    plan: JobPlan, out_dir: str | Path, used: dict | None = None, preview: bool = True
+    plan: JobPlan, out_dir: str | Path, used: dict | None = None, preview: bool = False
 ) -> dict:
-    """Write every file of the plan into out_dir atomically; returns the summary."""
+    """Write every file of the plan into out_dir atomically (`preview`: preview.png too);
+    returns the summary."""
     job, frame = plan.job, plan.job.frame
     nofly_ll = [
         [tuple(reversed(c)) for c in frame.geometry_to_geo(z).exterior.coords] for z in job.nofly
@@ -464,6 +464,8 @@ def write_outputs(
         (stage / "plan.kml").write_text(plan_kml(frame, **kw))
         (stage / "summary.json").write_text(json.dumps(info, indent=1) + "\n")
         if preview:
+            from missions.preview import render_png  # matplotlib: only when drawing
+
             report("preview", 0, 1)
             render_png(stage)
     return info

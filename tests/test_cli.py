@@ -64,11 +64,35 @@ def test_plan_writes_every_file(tmp_path):
             "plan.geojson",
             "plan.kml",
             "summary.json",
-            "preview.png",
         ]
     )
     assert info["coverage_fraction"] >= 0.995 and info["vehicles"][0]["transects"] > 0
     assert info == json.loads((out / "summary.json").read_text())
+
+
+def test_plan_draws_the_preview_on_request_only(tmp_path):
+    out = tmp_path / "out"
+    r = run("plan", DATA / "thesis-spiral.geojson", "-o", out, "--preview", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert (out / "preview.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# What `plan` must not import (issue 18, latency): the uploaders, flight logs, the browser test
+# driver and the PNG preview are loaded by the commands that use them.
+HEAVY = ("matplotlib", "mavsdk", "pyulog", "selenium", "PIL", "grpc")
+
+
+def test_plan_imports_nothing_it_does_not_use(tmp_path):
+    code = (
+        "import sys\n"
+        "from missions.cli.main import main\n"
+        f"assert main(['plan', {str(DATA / 'thesis-spiral.geojson')!r}, '-o', "
+        f"{str(tmp_path / 'out')!r}, '--quiet']) == 0\n"
+        f"print(sorted({{m.split('.')[0] for m in sys.modules}} & set({HEAVY!r})))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "[]"
 
 
 def test_no_bridge_keeps_transects_inside_the_field(tmp_path):

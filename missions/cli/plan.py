@@ -30,7 +30,6 @@ from missions.files.atomic import write_text_atomic
 from missions.files.drawing import plan_geojson, plan_kml
 from missions.files.mission import read_plan_items, read_waypoints, write_plan, write_waypoints
 from missions.job import plan_job, write_outputs
-from missions.preview import render_html, render_png
 from missions.settings import Choices, resolve
 from planner.altitude import min_altitude
 from planner.decompose import decompose
@@ -196,7 +195,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 landings=landings,
             )
             enforce(plan.check, landing=settings.end == "land")
-            info = write_outputs(plan, args.output, used, preview=not args.no_preview)
+            info = write_outputs(plan, args.output, used, preview=args.preview)
         finally:
             bars.clear()
     if args.json:
@@ -208,6 +207,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def cmd_preview(args: argparse.Namespace) -> int:
     """Draw an output directory as preview.png (and preview.html)."""
+    from missions.preview import render_html, render_png  # matplotlib: only when drawing
+
     out = Path(args.dir)
     written = [render_png(out, Path(args.output) if args.output else None)]
     if args.html:
@@ -591,7 +592,13 @@ def _add_plan(sub: Any) -> None:
     )
     g.add_argument("--photos-in-turns", action="store_true", help="keep the camera on in turns")
     p.add_argument("--json", action="store_true", help="also print summary.json on stdout")
-    p.add_argument("--no-preview", action="store_true", help="do not draw preview.png")
+    p.add_argument(
+        "--preview",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="also draw preview.png (about 0.7 s: matplotlib; `swathwing preview DIR` draws it "
+        "later; default: not drawn)",
+    )
     p.add_argument(
         "--quiet", action="store_true", help="no progress line (none is drawn off a terminal)"
     )

@@ -1,6 +1,6 @@
 """preview.png: the scene drawn with matplotlib on an Agg canvas of its own (no pyplot).
 
-matplotlib is imported inside :func:`draw_png` alone: planning with --no-preview, the other
+matplotlib is imported inside :func:`draw_png` alone: planning (without --preview), the other
 commands and the CLI's start never pay for it (about 0.2 s), only a run that draws a PNG.
 """
 

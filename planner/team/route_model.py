@@ -78,15 +78,7 @@ def _lanes_at(
     centre = lo[dir_of] + (strip + 0.5) * w_of / k_of
     half = 0.5 * w_of / k_of * (1.0 - 1e-3)
     c = (centre[:, None] + half[:, None] * np.array([-1.0, 0.0, 1.0])[None, :]).ravel()
-    row = np.repeat(dir_of, 3)
-    sa, sb, ta, tb = sa[row], sb[row], ta[row], tb[row]
-    # An edge crosses line c when c lies in [s_a, s_b) either way round (each crossing once).
-    cc = c[:, None]
-    cross = ((sa <= cc) & (cc < sb)) | ((sb <= cc) & (cc < sa))
-    ds = np.where(sb != sa, sb - sa, 1.0)
-    t = ta + (cc - sa) / ds * (tb - ta)
-    t = np.sort(np.where(cross, t, np.inf), axis=1)
-    m = int(cross.sum(axis=1).max()) // 2 * 2
+    t, m = _crossings(c, np.repeat(dir_of, 3), sa, sb, ta, tb)
     out = [(0.0, 1)] * len(th)
     if m == 0:
         return out
@@ -121,6 +113,51 @@ def _lanes_at(
         mine = keep & (piece_dir == i)
         out[i] = (float(pieces[mine].sum()), max(1, int(mine.sum())))
     return out
+
+
+def _crossings(
+    c: np.ndarray,
+    row_dir: np.ndarray,
+    sa: np.ndarray,
+    sb: np.ndarray,
+    ta: np.ndarray,
+    tb: np.ndarray,
+) -> tuple[np.ndarray, int]:
+    """Where the ring edges cross each line: (rows, m) of positions along the line, sorted,
+    padded with inf, and m, the most crossings of a line rounded down to even.
+
+    Line r lies at c[r] across direction row_dir[r] (a direction's lines in increasing c);
+    edge e spans [sa, sb] across direction i and [ta, tb] along it (rows sa[i], ...). An edge
+    crosses line c when c lies in [s_a, s_b) either way round (each crossing once). Only the
+    crossings are computed (a direction's lines by bisection on each edge's span), not every
+    line against every edge: the same positions, in a fraction of the time on cells with
+    holes.
+    """
+    rows_of, line_of, edge_of = [], [], []
+    for i in range(sa.shape[0]):
+        mine = np.flatnonzero(row_dir == i)
+        lo, hi = np.minimum(sa[i], sb[i]), np.maximum(sa[i], sb[i])
+        first = np.searchsorted(c[mine], lo, side="left")
+        count = np.searchsorted(c[mine], hi, side="left") - first
+        count[sa[i] == sb[i]] = 0
+        edges = np.repeat(np.arange(len(lo)), count)
+        offset = np.arange(len(edges)) - np.repeat(np.cumsum(count) - count, count)
+        lines = mine[np.repeat(first, count) + offset]
+        rows_of.append(np.full(len(edges), i))
+        line_of.append(lines)
+        edge_of.append(edges)
+    d, line, e = np.concatenate(rows_of), np.concatenate(line_of), np.concatenate(edge_of)
+    a0, b0 = sa[d, e], sb[d, e]
+    ds = np.where(b0 != a0, b0 - a0, 1.0)
+    t = ta[d, e] + (c[line] - a0) / ds * (tb[d, e] - ta[d, e])
+    per_line = np.bincount(line, minlength=len(c))
+    width = int(per_line.max()) if len(c) else 0
+    out = np.full((len(c), max(width, 1)), np.inf)
+    order = np.lexsort((t, line))
+    line, t = line[order], t[order]
+    starts = np.cumsum(per_line) - per_line
+    out[line, np.arange(len(line)) - starts[line]] = t
+    return out, width // 2 * 2
 
 
 class _RouteModel(_Objective):
