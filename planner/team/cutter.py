@@ -73,6 +73,27 @@ def _despike(xy: np.ndarray) -> np.ndarray:
     return xy
 
 
+# Cleaned hole rings by their coordinates: a cut's pieces keep most of the field's holes as
+# they were, and every candidate cut of a pair cleans them again.
+_HOLES: dict[bytes, np.ndarray | None] = {}
+_HOLES_MAX = 20000
+
+
+def _clean_hole(xy: np.ndarray) -> np.ndarray | None:
+    """A hole ring (without its repeated point) despiked, or None if it is a slit."""
+    key = xy.tobytes()
+    if key in _HOLES:
+        return _HOLES[key]
+    h = _despike(xy)
+    # rounding leaves slits between cells (mean width under _SNAP): not holes of the field
+    length = shapely.length(shapely.linearrings(xy))
+    got = h if len(h) >= 3 and Polygon(h).area > max(AREA_EPS, _SNAP * length) else None
+    if len(_HOLES) >= _HOLES_MAX:
+        _HOLES.clear()
+    _HOLES[key] = got
+    return got
+
+
 def _clean(poly: Polygon) -> Polygon | None:
     """`poly` oriented, its rings despiked and slivers of holes dropped; None if degenerate
     (invalid, empty or pinched) or if cleaning would change its area by more than needles do."""
@@ -81,9 +102,8 @@ def _clean(poly: Polygon) -> Polygon | None:
         return None
     holes = []
     for ring in poly.interiors:
-        h = _despike(np.asarray(ring.coords)[:-1, :2])
-        # rounding leaves slits between cells (mean width under _SNAP): not holes of the field
-        if len(h) >= 3 and Polygon(h).area > max(AREA_EPS, _SNAP * shapely.length(ring)):
+        h = _clean_hole(np.asarray(ring.coords)[:-1, :2])
+        if h is not None:
             holes.append(h)
     out = orient(Polygon(shell, holes), 1.0)
     if not out.is_valid or out.area <= AREA_EPS:
