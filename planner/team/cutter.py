@@ -143,6 +143,8 @@ class _Cutter:
         self.holes = [Polygon(h) for h in self.hole_rings]
         for g in (*self.obstacles, *self.holes):
             shapely.prepare(g)
+        self._hole_array = np.array(self.holes, dtype=object)
+        self._hole_starts = np.array([h[0] for h in self.hole_rings]).reshape(-1, 2)
         self.filled = Polygon(self.xy, self.obstacle_rings)
         shapely.prepare(self.filled)
         self.outline = Polygon(self.xy)
@@ -210,19 +212,28 @@ class _Cutter:
             shapely.prepare(first)
             for ring in self.obstacle_rings:
                 inside[0 if shapely.contains_xy(first, *ring[0]) else 1].append(ring)
-            for ring, hole in zip(self.hole_rings, self.holes, strict=True):
-                if hole.intersects(chord):
-                    crossing.append(hole)
-                else:
-                    inside[0 if shapely.contains_xy(first, *ring[0]) else 1].append(ring)
+            if self.hole_rings:
+                hits = shapely.intersects(self._hole_array, chord)
+                ins = shapely.contains_xy(first, self._hole_starts[:, 0], self._hole_starts[:, 1])
+                for k, ring in enumerate(self.hole_rings):
+                    if hits[k]:
+                        crossing.append(self.holes[k])
+                    else:
+                        inside[0 if ins[k] else 1].append(ring)
         pieces = []
+        crossed = None
+        if crossing:
+            try:
+                crossed = shapely.union_all(crossing)
+            except shapely.errors.GEOSException:
+                return None
         for side in (0, 1):
             piece = Polygon(rings[side], inside[side])
-            if crossing:
+            if crossed is not None:
                 if not piece.is_valid:
                     return None
                 try:
-                    piece = piece.difference(shapely.union_all(crossing))
+                    piece = piece.difference(crossed)
                 except shapely.errors.GEOSException:
                     return None
                 if not isinstance(piece, Polygon):
