@@ -32,6 +32,7 @@ test: setup
 	$(BIN)/mypy geo planner
 	$(BIN)/python -m pytest
 	$(BIN)/python tests/bench/bench_planner.py --check
+	$(BIN)/python tests/bench/tables.py --ci
 
 # The property tests on new random fields (`make test` draws the same ones every run), a few
 # rounds; a failure prints the example to add to the test's @example list.
@@ -42,7 +43,7 @@ fuzz: setup
 	done
 
 bench: setup
-	$(BIN)/python tests/bench/bench_planner.py
+	$(BIN)/python tests/bench/tables.py
 
 # After raising a version in .venv and a passing `make test`: pin what .venv holds.
 lock: setup

@@ -4,12 +4,12 @@
 route model fitted to those routes, then moves the cut between the longest route's cell and a
 neighbour (`_polish`), trying a few candidate cuts with real routes (chords, and lane-share
 cuts). A new split is kept only if its longest real route is shorter (and, for gains under 1 %,
-the routes no less even). Balancing moves (`_even`) then re-cut short routes' cells with longer
+the routes no less even). This step starts from the best split planned, and also from the most
+promising one (the least half-way between its longest and mean route) if that is another.
+Balancing moves (`_even`) then re-cut short routes' cells of the better result with longer
 neighbours the same way, kept if the lengths grow more even with no route longer than the
-longest and the range no wider. These local steps start from the best split planned, and also
-from the most promising one (the least half-way between its longest and mean route) if that is
-another. Unless the routes are then even to within 4 % (longest / mean), further rounds of both
-steps (`_settle`) follow from the better result, each with the model fitted to the current
+longest and the range no wider. Unless the routes are then even to within 4 % (longest / mean),
+further rounds of both steps (`_settle`) follow, each with the model fitted to the current
 routes, more lane-share cuts and a rejected cut's second route left unplanned: balancing moves
 carry work along chains of cells a step at a time (a -> b, then b -> c) and the longest route's
 cell then sheds work to the cells they evened out. Bounded by counts of planned routes, not by
@@ -83,9 +83,10 @@ def _refine(
     others: Sequence[tuple[tuple[Polygon, ...], tuple[Route, ...]]] = (),
 ) -> tuple[tuple[Polygon, ...], tuple[Route, ...]]:
     """Rounds of route-model re-optimisation from `start`, then from the best split so far;
-    then the local steps (`_polish`, `_even`) from the best split planned, and from the most
-    promising one (`_promise`; `others` are more planned splits) if that is another; then
-    further rounds of both (`_settle`) from the better result, which is returned."""
+    then the local step (`_polish`) from the best split planned, and from the most promising
+    one (`_promise`; `others` are more planned splits) if that is another; then balancing moves
+    (`_even`) and further rounds of both (`_settle`) from the better result, which is
+    returned."""
     cells = tuple(start)
     local = (planner, model, k_samples, deadline)
     planned = [best, *others]
@@ -110,14 +111,23 @@ def _refine(
         if all(a.equals_exact(b, 0.0) for a, b in zip(candidate, cells, strict=True)):
             break
         cells = best[0]
-    got = _even(area, _polish(area, best, planner, model, k_samples, deadline), *local)
+    got = _polish(area, best, planner, model, k_samples, deadline)
     # ties go to the best split (listed first)
     top = min([best, *planned], key=lambda s: _promise(s[1]))
     if top is not best:
-        other = _even(area, _polish(area, top, planner, model, k_samples, deadline), *local)
+        other = _polish(area, top, planner, model, k_samples, deadline)
         if _better(other[1], got[1]):
             got = other
-    return _settle(area, got, *local)
+    # Balancing moves on the better branch alone: on the losing one they were planned routes
+    # for nothing (6 of the 33 on the 1093 ha field with 20 holes for 4 vehicles)
+    return _settle(area, _even(area, got, *local), *local)
+
+
+def _even_enough(routes: Sequence[Route]) -> bool:
+    """Whether the longest route is within _EVEN_ENOUGH of the mean (no balancing move could
+    shorten it by more)."""
+    lengths = [r.total_length for r in routes]
+    return max(lengths) <= (1.0 + _EVEN_ENOUGH) * sum(lengths) / len(lengths)
 
 
 def _promise(routes: Sequence[Route]) -> float:
@@ -346,8 +356,7 @@ def _settle(
     while planner.planned < budget:
         if deadline is not None and time.perf_counter() > deadline:
             break
-        lengths = [r.total_length for r in routes]
-        if max(lengths) <= (1.0 + _EVEN_ENOUGH) * sum(lengths) / len(lengths):
+        if _even_enough(routes):
             break
         for v, (cell, route) in enumerate(zip(cells, routes, strict=True)):
             model.calibrate(v, cell, route)
@@ -394,13 +403,13 @@ def refine_by_routes(
     the longest route's cell with a neighbour, trying the model's best few cuts with real routes
     (at most _POLISH_PLANS new routes). A new split is kept only if it beats the current one
     (`_better`: a shorter longest route, and for gains under 1 % routes no less even); the model is
-    re-fitted to every route planned, so a rejected round teaches the next. Balancing moves
-    (`_even`, at most _EVEN_PLANS new routes) then even the routes out, the longest no longer
-    and the range no wider. Both local steps run from the best split planned and, if another,
-    from the most promising one (`_refine`); further rounds of both (`_settle`, at most
-    _SETTLE_PLANS new routes) follow from the better result unless its routes are even to
-    within _EVEN_ENOUGH. `routes` are the cells' routes if already planned. Returns cells and
-    routes per vehicle.
+    re-fitted to every route planned, so a rejected round teaches the next. The local step runs
+    from the best split planned and, if another, from the most promising one (`_refine`);
+    balancing moves (`_even`, at most _EVEN_PLANS new routes) then even the better result's
+    routes out, the longest no longer and the range no wider; further rounds of both
+    (`_settle`, at most _SETTLE_PLANS new routes) follow unless its routes are even to within
+    _EVEN_ENOUGH. `routes` are the cells' routes if already planned. Returns cells and routes
+    per vehicle.
     """
     _check_search(search, k_samples)
     t0 = time.perf_counter()

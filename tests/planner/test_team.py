@@ -38,7 +38,7 @@ from planner.team import (
 )
 from planner.team import routes as team_routes
 from planner.team.pairwise import _Objective, _Team
-from planner.team.refine import _pair_routes, _promise, _settle
+from planner.team.refine import _even_enough, _pair_routes, _promise, _settle
 from planner.team.route_model import _lane_pieces, _model
 from planner.team.routes import _Routes
 
@@ -577,6 +577,8 @@ def test_settle_evens_a_split_and_never_lengthens_the_longest() -> None:
     routes = tuple(planner.route(i, c)[0] for i, c in enumerate(cells))
     model = _model(starts, [None] * 2, opts.spacing, cells, routes)
     longest = max(r.total_length for r in routes)
+    # what decides whether further rounds are made
+    assert not _even_enough(routes) and _even_enough(routes[:1] * 2)
     got_cells, got = _settle(field, (cells, routes), planner, model, K_PLAN, None, plans=12)
     assert_partition(field, got_cells, 2)
     assert max(r.total_length for r in got) < longest - 1.0
