@@ -1,13 +1,18 @@
 """Large-field benchmark: a 1000 ha field with 20 holes at 25 m spacing (about 2000 lanes).
 
     .venv/bin/python tests/bench/bench_large.py [--spacing 25] [--holes 20] [--solver local]
+                                                [--seed 7] [--geojson OUT.geojson]
 
 Prints the time of each planner stage and the peak memory (ru_maxrss) of the process.
+--geojson writes the field instead, placed at 45 N 7 E (lon/lat; `lane_spacing_m` and
+`turn_radius_m` from --spacing and --radius), for `swathwing plan`:
+tests/bench/large-1093ha-20-holes.geojson is the default field so written.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import resource
 import sys
 import time
@@ -49,6 +54,31 @@ def large_field(n_holes: int, seed: int = 7) -> Polygon:
     return orient(Polygon(outer.exterior.coords, [h.exterior.coords for h in holes]), 1.0)
 
 
+def write_geojson(field: Polygon, path: Path, spacing: float, radius: float) -> None:
+    """The field as a GeoJSON FeatureCollection in lon/lat, centred near 45 N 7 E."""
+    from geo.frame import LocalFrame
+
+    frame = LocalFrame(45.0, 7.0)
+    geo = frame.geometry_to_geo(field)
+    rings = [geo.exterior, *geo.interiors]
+    feature = {
+        "type": "Feature",
+        "properties": {
+            "role": "field",
+            "name": path.stem,
+            "source": "tests/bench/bench_large.py large_field (seeded), metres placed at 45 N 7 E",
+            "lane_spacing_m": spacing,
+            "turn_radius_m": radius,
+            "area_m2": round(field.area, 1),
+        },
+        "geometry": {
+            "type": "Polygon",
+            "coordinates": [[[round(x, 8), round(y, 8)] for x, y in r.coords] for r in rings],
+        },
+    }
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": [feature]}) + "\n")
+
+
 def main() -> int:
     """Plan the large field and print where the time goes."""
     ap = argparse.ArgumentParser()
@@ -56,8 +86,13 @@ def main() -> int:
     ap.add_argument("--radius", type=float, default=40.0)
     ap.add_argument("--holes", type=int, default=20)
     ap.add_argument("--solver", default="local", choices=("local", "fast-tsp"))
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--geojson", help="write the field to this file instead of planning it")
     a = ap.parse_args()
-    field = large_field(a.holes)
+    field = large_field(a.holes, a.seed)
+    if a.geojson:
+        write_geojson(field, Path(a.geojson), a.spacing, a.radius)
+        return 0
     print(f"field {field.area / 1e4:.0f} ha, {len(field.interiors)} holes, spacing {a.spacing} m")
     opts = PlanOptions(a.spacing, a.radius, tour_solver=a.solver, min_lane_length=25.0)
     t0 = time.perf_counter()
