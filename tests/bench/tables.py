@@ -20,9 +20,10 @@ Three tables, each against the figures committed in tables.json beside this file
 - latency: `swathwing plan FIELD -o DIR --quiet` wall time, interpreter start and every default
   output included, median of 10 (`--ci`: 5) runs, on the slowest thesis field.
 
-Noise: a fixed CPU-bound job (bench_planner's probe) runs before each table; its runs' spread
-(slowest / fastest - 1) is this run's timing noise, and its median against the committed one
-says how fast the machine is now. Exit status 1 on a regression beyond noise:
+Noise: a fixed CPU-bound job (bench_planner's probe) runs before each table and after the last;
+its runs' spread (slowest / fastest - 1) is this run's timing noise, and its median against the
+one of the run that committed a figure (kept with it: `probe_s`) says how fast the machine is
+now. Exit status 1 on a regression beyond noise:
 - quality figures are deterministic (the same inputs give the same plans): a field's survey
   path longer by more than QUALITY_TOL, more transects, coverage below 99.5 % or lower, a team
   case's balance or makespan / (single / N) worse by more than QUALITY_TOL;
@@ -211,11 +212,13 @@ class _Verdict:
         self.times: list[tuple[str, float, float]] = []
 
     @property
-    def speed(self) -> float:
-        """The machine's speed now against the committed run's (> 1: slower now)."""
-        then = self.ref.get("probe", {}).get("median_s")
-        now = statistics.median(p["median_s"] for p in self.probes)
-        return now / then if then else 1.0
+    def probe_s(self) -> float:
+        """The probe's median over this run so far."""
+        return statistics.median(p["median_s"] for p in self.probes)
+
+    def speed(self, then: float | None) -> float:
+        """The machine's speed now against a run whose probe took `then` (> 1: slower now)."""
+        return self.probe_s / then if then else 1.0
 
     @property
     def noise(self) -> float:
@@ -235,16 +238,17 @@ class _Verdict:
         if worse:
             self.lines.append(f"{what}: {got:g} against {ref:g} committed")
 
-    def time(self, what: str, got: float, ref: float | None) -> str:
-        """Records a time to judge at the end; the ratio now / then at the speed so far."""
+    def time(self, what: str, got: float, ref: float | None, then: float | None) -> str:
+        """Records a time to judge at the end (`then`: the probe of the run that committed
+        `ref`); the ratio now / then at the machine's speed so far."""
         if not ref:
             return "     -"
-        self.times.append((what, got, ref))
-        return f"{got / (ref * self.speed):6.2f}"
+        self.times.append((what, got, ref, then))
+        return f"{got / (ref * self.speed(then)):6.2f}"
 
     def judge_times(self) -> None:
-        for what, got, ref in self.times:
-            ratio = got / (ref * self.speed)
+        for what, got, ref, then in self.times:
+            ratio = got / (ref * self.speed(then))
             if ratio > 1.0 + self.time_tol:
                 self.lines.append(
                     f"{what}: {got:.2f} s, {ratio:.2f}x the committed {ref:.2f} s at this "
@@ -270,10 +274,12 @@ def planner_table(folder: Path, sets: tuple[str, ...], v: _Verdict, out: dict) -
         ratios = [r["survey_m"] / r["lb_m"] for r in rows.values()]
         times = [r["time_s"] for r in rows.values()]
         ref_times = [ref[k]["time_s"] for k in rows if k in ref]
+        probes = {ref[k].get("probe_s") for k in rows if k in ref}
         t_ratio = v.time(
             f"planner {s}: total time",
             sum(times),
-            sum(ref_times) if len(ref_times) == len(rows) else None,
+            sum(ref_times) if len(ref_times) == len(rows) and len(probes) == 1 else None,
+            probes.pop() if len(probes) == 1 else None,
         )
         print(
             f"{s:18} {len(rows):6d} {_median(ratios):8.3f} {max(ratios):6.3f} "
@@ -304,7 +310,7 @@ def team_table(folder: Path, names: tuple[str, ...], v: _Verdict, out: dict) -> 
     for name in names:
         r = team[name] = team_case(name, folder)
         g = ref.get(name, {})
-        t_ratio = v.time(f"team {name}: time", r["time_s"], g.get("time_s"))
+        t_ratio = v.time(f"team {name}: time", r["time_s"], g.get("time_s"), g.get("probe_s"))
         print(
             f"{name:30} {r['vehicles']:2d} {r['balance']:7.4f} {r['makespan_ratio']:8.4f} "
             f"{r['time_s']:6.1f} {r['time_s'] / r['single_s']:5.1f} {r['routes']:6d} {t_ratio}",
@@ -344,7 +350,8 @@ def _pass(ok: bool) -> str:
 def latency_table(folder: Path, runs: int, v: _Verdict, out: dict) -> None:
     """The latency row."""
     r = out["latency"] = latency(folder / f"{LATENCY_FIELD}.geojson", runs)
-    t_ratio = v.time("latency", r["median_s"], v.ref.get("latency", {}).get("median_s"))
+    g = v.ref.get("latency", {})
+    t_ratio = v.time("latency", r["median_s"], g.get("median_s"), g.get("probe_s"))
     print(
         f"latency: swathwing plan {LATENCY_FIELD} (default outputs): median {r['median_s']:.3f} s "
         f"of {runs} (min {r['min_s']:.3f}, max {r['max_s']:.3f}), t/ref {t_ratio.strip()}, "
@@ -376,23 +383,25 @@ def main() -> int:
     latency_table(folder, CI_LATENCY_RUNS if args.ci else LATENCY_RUNS, v, out)
     v.probes.append(probe())
     v.judge_times()
-    out["probe"] = {
-        "median_s": round(statistics.median(p["median_s"] for p in v.probes), 4),
-        "spread": round(v.noise, 4),
-    }
+    noise = round(v.noise, 4)
     print(
-        f"noise: probe job {out['probe']['median_s']:.3f} s (median of {len(v.probes)} x "
-        f"{PROBE_RUNS} runs), spread up to {100 * v.noise:.1f} % -> time tolerance "
-        f"{100 * v.time_tol:.0f} %; machine speed against the committed run: {v.speed:.2f}x"
+        f"noise: probe job {v.probe_s:.3f} s (median of {len(v.probes)} x {PROBE_RUNS} runs), "
+        f"spread up to {100 * noise:.1f} % -> time tolerance {100 * v.time_tol:.0f} %; "
+        f"machine speed against the committed runs': "
+        + ", ".join(f"{v.speed(t):.2f}x" for t in sorted({t for *_, t in v.times if t}))
     )
+    # every figure keeps the probe of the run that made it: a --ci --write leaves the rest as
+    # they were, timed at their own run's speed
+    stamp = {"probe_s": round(v.probe_s, 4), "noise": noise}
+    for section in ("fields", "team"):
+        for entry in out.get(section, {}).values():
+            entry.update(stamp)
+    out["latency"].update(stamp)
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
     if args.write:
-        merged = dict(ref)
-        for key in ("fields", "team"):
-            merged[key] = {**ref.get(key, {}), **out.get(key, {})}
-        for key in ("latency", "probe"):
-            merged[key] = out[key]
+        merged = {k: ref.get(k, {}) | out.get(k, {}) for k in ("fields", "team")}
+        merged["latency"] = out["latency"]
         BASELINE.write_text(json.dumps(merged, indent=1, sort_keys=True) + "\n")
         print(f"bench tables: figures written to {BASELINE.relative_to(ROOT)}")
     for line in v.lines:
