@@ -22,7 +22,6 @@ from missions.files.atomic import OutputDir
 from missions.files.drawing import plan_geojson, plan_kml
 from missions.files.mission import write_plan, write_waypoints
 from missions.item import NAV_LAND, MissionItem
-from missions.preview import render_png
 from missions.terrain import Profile, Terrain
 from missions.terrain.imaging import terrain_profile, terrain_summary
 from planner.coverage import union_cells
@@ -432,9 +431,10 @@ def _per_vehicle(plan: JobPlan) -> list[list[dict]]:
 
 
 def write_outputs(
-    plan: JobPlan, out_dir: str | Path, used: dict | None = None, preview: bool = True
+    plan: JobPlan, out_dir: str | Path, used: dict | None = None, preview: bool = False
 ) -> dict:
-    """Write every file of the plan into out_dir atomically; returns the summary."""
+    """Write every file of the plan into out_dir atomically (`preview`: preview.png too);
+    returns the summary."""
     job, frame = plan.job, plan.job.frame
     nofly_ll = [
         [tuple(reversed(c)) for c in frame.geometry_to_geo(z).exterior.coords] for z in job.nofly
@@ -509,6 +509,8 @@ def write_outputs(
             profile = terrain_profile(plan.vehicles, frame, plan.settings.terrain.ground)
             (stage / "profile.json").write_text(json.dumps(profile) + "\n")
         if preview:
+            from missions.preview import render_png  # matplotlib: only when drawing
+
             report("preview", 0, 1)
             render_png(stage)
     return info

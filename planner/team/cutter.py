@@ -73,6 +73,27 @@ def _despike(xy: np.ndarray) -> np.ndarray:
     return xy
 
 
+# Cleaned hole rings by their coordinates: a cut's pieces keep most of the field's holes as
+# they were, and every candidate cut of a pair cleans them again.
+_HOLES: dict[bytes, np.ndarray | None] = {}
+_HOLES_MAX = 20000
+
+
+def _clean_hole(xy: np.ndarray) -> np.ndarray | None:
+    """A hole ring (without its repeated point) despiked, or None if it is a slit."""
+    key = xy.tobytes()
+    if key in _HOLES:
+        return _HOLES[key]
+    h = _despike(xy)
+    # rounding leaves slits between cells (mean width under _SNAP): not holes of the field
+    length = shapely.length(shapely.linearrings(xy))
+    got = h if len(h) >= 3 and Polygon(h).area > max(AREA_EPS, _SNAP * length) else None
+    if len(_HOLES) >= _HOLES_MAX:
+        _HOLES.clear()
+    _HOLES[key] = got
+    return got
+
+
 def _clean(poly: Polygon) -> Polygon | None:
     """`poly` oriented, its rings despiked and slivers of holes dropped; None if degenerate
     (invalid, empty or pinched) or if cleaning would change its area by more than needles do."""
@@ -81,9 +102,8 @@ def _clean(poly: Polygon) -> Polygon | None:
         return None
     holes = []
     for ring in poly.interiors:
-        h = _despike(np.asarray(ring.coords)[:-1, :2])
-        # rounding leaves slits between cells (mean width under _SNAP): not holes of the field
-        if len(h) >= 3 and Polygon(h).area > max(AREA_EPS, _SNAP * shapely.length(ring)):
+        h = _clean_hole(np.asarray(ring.coords)[:-1, :2])
+        if h is not None:
             holes.append(h)
     out = orient(Polygon(shell, holes), 1.0)
     if not out.is_valid or out.area <= AREA_EPS:
@@ -123,6 +143,8 @@ class _Cutter:
         self.holes = [Polygon(h) for h in self.hole_rings]
         for g in (*self.obstacles, *self.holes):
             shapely.prepare(g)
+        self._hole_array = np.array(self.holes, dtype=object)
+        self._hole_starts = np.array([h[0] for h in self.hole_rings]).reshape(-1, 2)
         self.filled = Polygon(self.xy, self.obstacle_rings)
         shapely.prepare(self.filled)
         self.outline = Polygon(self.xy)
@@ -190,19 +212,28 @@ class _Cutter:
             shapely.prepare(first)
             for ring in self.obstacle_rings:
                 inside[0 if shapely.contains_xy(first, *ring[0]) else 1].append(ring)
-            for ring, hole in zip(self.hole_rings, self.holes, strict=True):
-                if hole.intersects(chord):
-                    crossing.append(hole)
-                else:
-                    inside[0 if shapely.contains_xy(first, *ring[0]) else 1].append(ring)
+            if self.hole_rings:
+                hits = shapely.intersects(self._hole_array, chord)
+                ins = shapely.contains_xy(first, self._hole_starts[:, 0], self._hole_starts[:, 1])
+                for k, ring in enumerate(self.hole_rings):
+                    if hits[k]:
+                        crossing.append(self.holes[k])
+                    else:
+                        inside[0 if ins[k] else 1].append(ring)
         pieces = []
+        crossed = None
+        if crossing:
+            try:
+                crossed = shapely.union_all(crossing)
+            except shapely.errors.GEOSException:
+                return None
         for side in (0, 1):
             piece = Polygon(rings[side], inside[side])
-            if crossing:
+            if crossed is not None:
                 if not piece.is_valid:
                     return None
                 try:
-                    piece = piece.difference(shapely.union_all(crossing))
+                    piece = piece.difference(crossed)
                 except shapely.errors.GEOSException:
                     return None
                 if not isinstance(piece, Polygon):
