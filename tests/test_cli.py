@@ -360,3 +360,20 @@ def test_a_team_plan_writes_its_split_to_edit_and_plan_again(tmp_path):
     # a single vehicle's plan has no team split to write
     r = run("plan", field, "-o", tmp_path / "one", "--no-preview")
     assert r.returncode == 0 and not (tmp_path / "one" / "cells.geojson").exists()
+
+
+def test_simulate_px4_param_errors(tmp_path, capsys):
+    from missions.cli.main import main
+
+    for bad, says in (
+        ("NPFG_PERIOD", "expected NAME=VALUE"),
+        ("NPFG PERIOD=5", "expected NAME=VALUE"),
+        ("NPFG_PERIOD=fast", "the value must be a number"),
+        ("NPFG_PERIOD=nan", "finite"),
+    ):
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as exit_:
+            main(["simulate", str(tmp_path), "--px4-param", bad])
+        err = capsys.readouterr().err
+        assert exit_.value.code == 2 and says in err and err.count("\n") == 1, err
+        assert not list(tmp_path.iterdir())

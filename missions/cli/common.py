@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 import time
 from collections.abc import Sequence
@@ -113,6 +114,24 @@ def _wind(text: str) -> tuple[float, float]:
     if w[0] > 0.0 and not sep:
         raise argparse.ArgumentTypeError(f"'{text}': give the direction it blows from: SPEED/DEG")
     return w
+
+
+def _px4_param(text: str) -> tuple[str, str]:
+    """--px4-param NAME=VALUE of simulate: a PX4 parameter (name upper-cased) and its value."""
+    name, sep, value = text.partition("=")
+    name, value = name.strip().upper(), value.strip()
+    if not sep or not re.fullmatch(r"[A-Z][A-Z0-9_]{0,15}", name):
+        raise argparse.ArgumentTypeError(
+            f"'{text}': expected NAME=VALUE with a PX4 parameter name (at most 16 characters: "
+            "letters, digits, _), e.g. NPFG_PERIOD=5"
+        )
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}': the value must be a number") from None
+    if not math.isfinite(number):
+        raise argparse.ArgumentTypeError(f"'{text}': the value must be a finite number")
+    return name, value
 
 
 def _pct(x: float | None) -> str:

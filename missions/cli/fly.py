@@ -16,6 +16,7 @@ from missions.cli.common import (
     _num,
     _pct,
     _positive,
+    _px4_param,
     _wind,
 )
 
@@ -127,6 +128,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             wind=args.wind,
             speed_factor=args.speed_factor,
             first_instance=args.instance,
+            params=dict(args.px4_param),
             progress=progress,
         )
     finally:
@@ -267,7 +269,11 @@ def _add_simulate(sub: Any) -> None:
         "trimmed logs in DIR/logs/. PX4 SITL build: --px4, $SWATHWING_PX4 or ../shared/px4-sitl "
         "(upstream PX4 v1.16: make px4_sitl_default). Exit status 1 if a vehicle does not fly "
         "and land.",
-        epilog=_examples("simulate out", "simulate out-team --wind 5/270 --speed-factor 12 --json"),
+        epilog=_examples(
+            "simulate out",
+            "simulate out-team --wind 5/270 --speed-factor 12 --json",
+            "simulate out --px4-param NPFG_PERIOD=5",
+        ),
         formatter_class=_Help,
     )
     p.add_argument("dir", metavar="DIR", help="output directory of swathwing plan")
@@ -285,6 +291,16 @@ def _add_simulate(sub: Any) -> None:
         help="simulated seconds per wall second (PX4_SIM_SPEED_FACTOR)",
     )
     p.add_argument("--px4", metavar="DIR", help="PX4 SITL build (bin/px4 and etc/)")
+    p.add_argument(
+        "--px4-param",
+        type=_px4_param,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set a PX4 parameter at boot, e.g. your airframe's tuning; repeat for several "
+        "(default: PX4's own). Imaging legs within 2 m of the line in calm air: "
+        "NPFG_PERIOD=5 (README, 'Flying the lines')",
+    )
     p.add_argument(
         "--instance",
         type=int,

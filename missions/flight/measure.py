@@ -147,3 +147,72 @@ def points_in(t: np.ndarray, intervals: Sequence[tuple[float, float]]) -> np.nda
     for t0, t1 in intervals:
         mask |= (t >= t0) & (t <= t1)
     return mask
+
+
+def transects(legs: Sequence[LineString], tol_m: float = 0.5) -> list[LineString]:
+    """Imaging legs joined into transects: a leg that starts where the previous one ends and
+    goes on in its direction (within `tol_m` across, over its length) extends it."""
+    out: list[np.ndarray] = []
+    for leg in legs:
+        a, b = np.asarray(leg.coords[0], dtype=float), np.asarray(leg.coords[-1], dtype=float)
+        if out:
+            p, q = out[-1]
+            d = (q - p) / max(float(np.hypot(*(q - p))), LENGTH_EPS)
+            across = abs(float(d[0] * (b - p)[1] - d[1] * (b - p)[0]))
+            if np.hypot(*(a - q)) <= tol_m and across <= tol_m and float(d @ (b - q)) > 0:
+                out[-1] = np.vstack((p, b))
+                continue
+        out.append(np.vstack((a, b)))
+    return [LineString(seg) for seg in out]
+
+
+def transect_errors(
+    t: np.ndarray,
+    xy: np.ndarray,
+    lines: Sequence[LineString],
+    first_m: float = 1.0,
+    corridor_m: float = 15.0,
+) -> list[dict[str, float] | None]:
+    """Cross-track error of a track (times t, points xy) on each straight transect: signed
+    (left of the direction of flight positive) at `first_m` metres in (`xte_first_m`), and its
+    largest magnitude (`xte_max_m`) and RMS (`xte_rms_m`) from there to the transect's end.
+
+    A transect is flown where the track runs along it within `corridor_m` of its line, between
+    its two ends (the longest such stretch in time); None for a transect never flown so.
+    """
+    pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+    tt = np.asarray(t, dtype=float)
+    out: list[dict[str, float] | None] = []
+    for line in lines:
+        a, b = np.asarray(line.coords[0], dtype=float), np.asarray(line.coords[-1], dtype=float)
+        length = float(np.hypot(*(b - a)))
+        d = (b - a) / max(length, LENGTH_EPS)
+        s = (pts - a) @ d
+        c = (pts - a) @ np.array([-d[1], d[0]])
+        # from a little before the start: a track logged at a few Hz has a point before it
+        k = np.flatnonzero(
+            (s >= -corridor_m) & (s <= length + corridor_m) & (np.abs(c) <= corridor_m)
+        )
+        if not len(k):
+            out.append(None)
+            continue
+        runs = np.split(k, np.flatnonzero(np.diff(k) > 1) + 1)
+        run = max(runs, key=lambda r: tt[r[-1]] - tt[r[0]])
+        sr, cr = np.maximum.accumulate(s[run]), c[run]
+        if sr[0] > first_m or sr[-1] < length:
+            # not flown from end to end in its direction
+            out.append(None)
+            continue
+        on = (sr > first_m) & (sr <= length)
+        first = float(np.interp(first_m, sr, cr))
+        leg = np.concatenate(([first], cr[on]))
+        out.append(
+            {
+                "length_m": round(length, 1),
+                "t_first_s": float(np.interp(first_m, sr, tt[run])),
+                "xte_first_m": round(first, 3),
+                "xte_max_m": round(float(np.abs(leg).max()), 3),
+                "xte_rms_m": round(float(np.sqrt(np.mean(leg**2))), 3),
+            }
+        )
+    return out

@@ -375,6 +375,21 @@ def flown(
 # ----------------------------------------------------------------------------- simulate
 
 
+def _param_errors(
+    log: FlightLog, params: Mapping[str, str | float | int] | None, error: str | None
+) -> str | None:
+    """`error`, with what the flight log says PX4 did not take of `params` (a name it does
+    not know, or another value: PX4 ignores a bad PX4_PARAM_* and flies on)."""
+    said = [error] if error else []
+    for name, value in (params or {}).items():
+        got = log.parameters.get(name)
+        if got is None:
+            said.append(f"PX4 has no parameter {name}")
+        elif not math.isclose(float(got), float(value), rel_tol=1e-6, abs_tol=1e-6):
+            said.append(f"PX4 flew with {name} = {got:g}, not {value}")
+    return "; ".join(said) or None
+
+
 def simulate(
     out_dir: str | os.PathLike[str],
     *,
@@ -384,6 +399,7 @@ def simulate(
     timeout_s: float | None = None,
     first_instance: int = 0,
     sim_limit_s: float | None = None,
+    params: Mapping[str, str | float | int] | None = None,
     progress: Progress | None = None,
     keep_logs: bool = True,
 ) -> dict:
@@ -397,7 +413,9 @@ def simulate(
     blows FROM in degrees clockwise from north). `speed_factor`: PX4_SIM_SPEED_FACTOR.
     `sim_limit_s`: simulated seconds a sortie may take from arming (default twice its planned
     time plus 600 s); `timeout_s`: the wall-clock bound of every PX4 process (default: from
-    the limits and the speed factor). A vehicle that is refused (upload or arming, with
+    the limits and the speed factor). `params`: PX4 parameters set at boot (NAME -> value),
+    over the SITL airframe's own (`sitl.PARAMS` stay: the camera trigger, the log profile).
+    A vehicle that is refused (upload or arming, with
     PX4's reason) or does not land is reported so; later sorties of it are not flown.
     """
     from missions.flight.fly import fly_sortie
@@ -431,6 +449,7 @@ def simulate(
             wind_ne=(n, e),
             speed_factor=speed_factor,
             timeout_s=timeout_s,
+            params=params,
         ) as sitl:
             vid_of = {
                 inst.sysid: v.id for inst, v in zip(sitl.instances, plan.vehicles, strict=True)
@@ -483,7 +502,7 @@ def simulate(
                     except FlightError as exc:  # PX4 cut short: that vehicle's result
                         rows.append((s, None, f"{r.error + '; ' if r.error else ''}{exc}"))
                         continue
-                    rows.append((s, log, r.error))
+                    rows.append((s, log, _param_errors(log, params, r.error)))
                     copies[s.path.name.removesuffix(".plan") + ".ulg"] = r.log
             assigned[v.id] = rows
         flights = _measure_logs(plan, assigned)
@@ -496,6 +515,7 @@ def simulate(
                 "px4": str(sitl.root),
                 "first_instance": first_instance,
                 "speed_factor": speed_factor,
+                "px4_params": {k: str(v) for k, v in (params or {}).items()},
                 "wind": {
                     "speed_mps": wind[0] if wind else 0.0,
                     "from_deg": wind[1] if wind else None,

@@ -64,6 +64,7 @@ class FlightLog:
     airborne: tuple[tuple[float, float | None], ...]  # (takeoff, touchdown or None) per flight
     mission_finished: bool
     messages: tuple[str, ...] = field(default=(), repr=False)
+    parameters: dict[str, float] = field(default_factory=dict, repr=False)  # at boot
 
     @property
     def takeoff_s(self) -> float | None:
@@ -236,6 +237,7 @@ def read_flight(path: str | os.PathLike[str], *, need_photos: bool = True) -> Fl
         airborne=_airborne(topics.get("vehicle_land_detected")),
         mission_finished=finished,
         messages=messages,
+        parameters=dict(getattr(log, "initial_parameters", {})),
     )
 
 

@@ -169,3 +169,31 @@ def test_no_refly_without_gaps(tmp_path: Path, plan_dir: Path) -> None:
     report = flown([LOG], plan_dir, refly_dir=tmp_path / "refly", write=False)
     assert report["refly"] == {"written": False, "reason": "no gaps to image"}
     assert not (tmp_path / "refly").exists()
+
+
+def test_px4_parameters_asked_for_are_checked_against_the_log() -> None:
+    from missions.flight.report import _param_errors
+
+    log = read_flight(LOG)
+    assert log.parameters["NPFG_PERIOD"] == pytest.approx(10.0)  # PX4's own: nothing was set
+    assert _param_errors(log, {"NPFG_PERIOD": "10"}, None) is None
+    assert _param_errors(log, {"NPFG_PERIOD": "5"}, None) == (
+        "PX4 flew with NPFG_PERIOD = 10, not 5"
+    )
+    assert _param_errors(log, {"NPFG_PERIODX": "5"}, "stopped") == (
+        "stopped; PX4 has no parameter NPFG_PERIODX"
+    )
+
+
+def test_the_transects_of_the_committed_flight() -> None:
+    plan = read_plan_dir(DATA)
+    log = read_flight(LOG)
+    lines = measure.transects(plan.vehicles[0].sorties[0].legs)
+    assert len(lines) == 5  # the plan's five lanes, each one straight imaging leg
+    x, y = plan.frame.to_local(log.track_lon, log.track_lat)
+    errors = measure.transect_errors(log.track_t, np.column_stack((x, y)), lines)
+    assert all(e is not None for e in errors)
+    # 5 m/s from the west, PX4's own tuning: within 4 m of every line from its first metre
+    assert all(abs(e["xte_first_m"]) <= e["xte_max_m"] + 1e-9 < 4.0 for e in errors)
+    # in the order flown
+    assert [e["t_first_s"] for e in errors] == sorted(e["t_first_s"] for e in errors)

@@ -92,3 +92,46 @@ def test_wind_from_the_west_blows_east() -> None:
     assert (n, e) == pytest.approx((0.0, 8.0), abs=1e-9)
     n, e = wind_ne(5.0, 0.0)  # from the north: towards the south
     assert (n, e) == pytest.approx((-5.0, 0.0), abs=1e-9)
+
+
+def test_legs_going_straight_on_join_into_one_transect() -> None:
+    legs = [
+        LineString([(0, 0), (25, 0)]),
+        LineString([(25, 0), (400, 0)]),  # straight on: the same transect
+        LineString([(400, 50), (0, 50)]),  # the next lane, the other way
+        LineString([(0, 50), (-10, 60)]),  # a bend: a transect of its own
+    ]
+    lines = measure.transects(legs)
+    assert [list(ln.coords) for ln in lines] == [
+        [(0, 0), (400, 0)],
+        [(400, 50), (0, 50)],
+        [(0, 50), (-10, 60)],
+    ]
+
+
+def test_transect_errors_at_the_first_metre_and_over_the_leg() -> None:
+    line = LineString([(0, 0), (200, 0)])
+    s = np.arange(-100.0, 260.0, 0.5)
+    # left of the line by 3 m at its start, decaying to 0; 1.5 m right at 150 m
+    c = 3.0 * np.exp(-np.clip(s, 0, None) / 40.0) - 1.5 * np.exp(-(((s - 150) / 10) ** 2))
+    t = s / 14.0
+    (e,) = measure.transect_errors(t, np.column_stack((s, c)), [line])
+    assert e is not None
+    assert e["xte_first_m"] == pytest.approx(3.0 * math.exp(-1 / 40.0), abs=1e-3)
+    assert e["xte_max_m"] == pytest.approx(3.0 * math.exp(-1 / 40.0), abs=1e-2)
+    assert e["t_first_s"] == pytest.approx(1 / 14.0)
+    # flown the other way, to the right of it: signs follow the direction of flight
+    (back,) = measure.transect_errors(t, np.column_stack((200 - s, -c)), [line])
+    assert back is None  # not flown from its start to its end
+    rev = LineString([(200, 0), (0, 0)])
+    (e2,) = measure.transect_errors(t, np.column_stack((200 - s, -c)), [rev])
+    assert e2 is not None and e2["xte_first_m"] == pytest.approx(e["xte_first_m"], abs=1e-3)
+
+
+def test_a_transect_never_flown_has_no_errors() -> None:
+    line = LineString([(0, 0), (200, 0)])
+    s = np.arange(0.0, 200.0, 1.0)
+    far = np.column_stack((s, np.full(len(s), 40.0)))  # the next lane, 40 m away
+    assert measure.transect_errors(s / 14.0, far, [line]) == [None]
+    half = np.column_stack((s[:100], np.zeros(100)))  # stops half way
+    assert measure.transect_errors(s[:100] / 14.0, half, [line]) == [None]
