@@ -367,6 +367,10 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
         "bridge_m": round(lane_rules.bridge, 1),
         "altitude_m": round(settings.altitude_m, 2),
         "trigger_distance_m": round(settings.trigger_distance_m, 3),
+        # how far before a waypoint PX4 runs the items after it, as the camera items were
+        # placed: where the imaging legs begin and end (`flight.plandir`)
+        "switch_distance_m": round(settings.switch_distance_m, 3),
+        "lead_in_m": round(opts.lead_in, 3),
         "cells": len(plan.cover.cells),
         "sum_min_altitude_m": round(plan.cover.msa, 1),
         "coverage_fraction": round(plan.check["coverage_fraction"], 5),

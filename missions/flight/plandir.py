@@ -115,12 +115,15 @@ def _local(frame: LocalFrame, poly: Polygon) -> Polygon:
     return shapely.make_valid(frame.geometry_to_local(poly))
 
 
-def imaging_legs(items: list[MissionItem], frame: LocalFrame) -> list[LineString]:
+def imaging_legs(
+    items: list[MissionItem], frame: LocalFrame, switch_m: float = rules.SWITCH_DISTANCE_M
+) -> list[LineString]:
     """The legs of a mission imaged as PX4 flies it (`imaging_spans`: a camera item after
-    waypoint k takes effect SWITCH_DISTANCE_M before k), one straight piece per leg."""
+    waypoint k takes effect `switch_m` before k, the switch distance the plan placed its
+    camera items for), one straight piece per leg."""
     pts, camera = mission_polyline(items, frame)
     legs = []
-    for s0, s1 in imaging_spans(pts, camera, rules.SWITCH_DISTANCE_M, cascade=False):
+    for s0, s1 in imaging_spans(pts, camera, switch_m, cascade=False):
         line = span_polyline(pts, s0, s1)
         for a, b in zip(line[:-1], line[1:], strict=True):
             if np.hypot(*(b - a)) > 0:
@@ -155,6 +158,8 @@ def read_plan_dir(path: str | Path) -> PlanDir:
     except (KeyError, TypeError, ValueError):
         raise FlightError(f"{root / 'summary.json'}: no lane_spacing_m") from None
 
+    # plans written before summary.json recorded it used the default
+    switch = float(summary.get("switch_distance_m", rules.SWITCH_DISTANCE_M))
     planned = {int(v["id"]): v for v in summary.get("vehicles") or [] if "id" in v}
     found: dict[int, list[tuple[int, Path]]] = {}
     for p in root.iterdir():
@@ -182,7 +187,7 @@ def read_plan_dir(path: str | Path) -> PlanDir:
                     items=tuple(items),
                     home=(float(home[0]), float(home[1]), alt),
                     planned_time_s=times.get(p.name),
-                    legs=tuple(imaging_legs(items, frame)),
+                    legs=tuple(imaging_legs(items, frame, switch)),
                     trigger_m=_trigger(items),
                     fence=tuple(tuple(r) for r in fence_from_plan(doc)),
                 )

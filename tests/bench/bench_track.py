@@ -55,6 +55,7 @@ from missions.flight.fly import fly_sortie  # noqa: E402
 from missions.flight.plandir import PlanDir, read_plan_dir  # noqa: E402
 from missions.flight.report import flown, wind_ne  # noqa: E402
 from missions.flight.sitl import Sitl  # noqa: E402
+from missions.flight.ulog import read_flight  # noqa: E402
 
 SMALL_FIELD = ROOT / "tests" / "data" / "flight-small" / "field.geojson"
 TOPICS = [
@@ -124,6 +125,15 @@ def measure_log(plan: PlanDir, log: Path) -> tuple[list[dict], dict]:
     truth = (
         measure.transect_errors(*_local(plan, gt_data), lines) if gt_data else [None] * len(lines)
     )
+    # where the camera came on and went off, along each transect, from its start and end
+    # (the camera-on interval whose start is nearest the transect's start)
+    flight = read_flight(log)
+    x, y = plan.frame.to_local(flight.track_lon, flight.track_lat)
+    ends = []
+    for t0, t1 in flight.camera_on():
+        p0 = np.array([np.interp(t0, flight.track_t, x), np.interp(t0, flight.track_t, y)])
+        p1 = np.array([np.interp(t1, flight.track_t, x), np.interp(t1, flight.track_t, y)])
+        ends.append((p0, p1))
     nz = topics.get("npfg_status")
     if nz is not None:
         extra["npfg_period_s"] = round(float(np.median(nz["adapted_period"])), 2)
@@ -138,6 +148,13 @@ def measure_log(plan: PlanDir, log: Path) -> tuple[list[dict], dict]:
                 row["px4_xte_first_m"] = round(
                     -float(np.interp(e["t_first_s"], tn, nz["signed_track_error"])), 3
                 )
+        a, b = np.asarray(line.coords[0]), np.asarray(line.coords[-1])
+        d = (b - a) / line.length
+        if ends:
+            p0, p1 = min(ends, key=lambda e: float(np.hypot(*(e[0] - a))))
+            if np.hypot(*(p0 - a)) < 60.0:
+                row["camera_on_m"] = round(float((p0 - a) @ d), 1)  # + = late
+                row["camera_off_m"] = round(float((p1 - b) @ d), 1)  # - = early
         if g is not None:
             row.update({f"true_{n}": g[n] for n in ("xte_first_m", "xte_max_m", "xte_rms_m")})
         rows.append(row)
@@ -185,6 +202,10 @@ def _fmt(row: dict, key: str) -> str:
     return "   -" if row.get(key) is None else f"{row[key]:4.2f}"
 
 
+def _num(x: float | None) -> str:
+    return "    -" if x is None else f"{x:5.1f}"
+
+
 def _stat(rows: list[dict], key: str, how: str) -> float | None:
     vals = [abs(r[key]) for r in rows if r.get(key) is not None]
     if not vals:
@@ -198,7 +219,9 @@ def main() -> int:
     )
     ap.add_argument("fields", nargs="*", type=Path, default=[SMALL_FIELD])
     ap.add_argument("--lead-in", default=f"{rules.LEAD_IN_M:g}", help="comma-separated metres")
-    ap.add_argument("--turn-radius", default="45", help="comma-separated metres")
+    ap.add_argument(
+        "--turn-radius", default="45", help="comma-separated metres (0: the field's own)"
+    )
     ap.add_argument(
         "--turn-step", default=f"{rules.TURN_STEP_DEG:g}", help="comma-separated degrees"
     )
@@ -209,13 +232,16 @@ def main() -> int:
         default=None,
         help='a parameter set "NAME=VALUE,..." ("" = stock); repeat for several',
     )
-    ap.add_argument("--spacing", type=float, default=50.0)
+    ap.add_argument("--spacing", type=float, default=50.0, help="0: the field's own")
     ap.add_argument("--plan-args", default="", help="more `swathwing plan` options (one string)")
     ap.add_argument("--first-instance", type=int, default=40)
     ap.add_argument("--speed-factor", type=float, default=12.0)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--logs", type=Path, help="keep the raw flight logs here")
     ap.add_argument("--transects", action="store_true", help="print one row a transect too")
+    ap.add_argument(
+        "--plan-only", action="store_true", help="plan only: the survey path and LB, no flight"
+    )
     args = ap.parse_args()
 
     nums = lambda text: [float(x) for x in text.split(",") if x.strip()]  # noqa: E731
@@ -233,7 +259,7 @@ def main() -> int:
     print(
         f"{'field':18} {'R':>3} {'step':>4} {'lead':>4} {'wind':>6} {'params':24} "
         f"{'first est/true/px4':>18} {'max est/true':>12} {'rms':>5} {'img1.1':>7} "
-        f"{'path/LB':>7} {'roll':>4} {'P':>4} {'wall':>5}",
+        f"{'path/LB':>7} {'roll':>4} {'P':>4} {'cam on/off':>10} {'wall':>5}",
         flush=True,
     )
     with tempfile.TemporaryDirectory(prefix="bench-track-") as tmp:
@@ -246,10 +272,8 @@ def main() -> int:
                 str(out),
                 "--no-preview",
                 "--quiet",
-                "--spacing",
-                f"{args.spacing:g}",
-                "--turn-radius",
-                f"{radius:g}",
+                *(["--spacing", f"{args.spacing:g}"] if args.spacing > 0 else []),
+                *(["--turn-radius", f"{radius:g}"] if radius > 0 else []),
                 "--lead-in",
                 f"{lead:g}",
                 "--turn-step",
@@ -264,7 +288,11 @@ def main() -> int:
             params, wind = _params(ptext), _wind(wind_text)
             log = (args.logs or Path(tmp)) / f"flight-{n}.ulg"
             log.parent.mkdir(parents=True, exist_ok=True)
-            flight = fly_one(out, log, wind, params, args.first_instance, args.speed_factor)
+            flight = (
+                {"armed": False, "landed": True, "error": None, "wall_s": 0.0}
+                if args.plan_only
+                else fly_one(out, log, wind, params, args.first_instance, args.speed_factor)
+            )
             plan = read_plan_dir(out)
             row = {
                 "field": field.stem,
@@ -290,6 +318,9 @@ def main() -> int:
                     xte_rms_m=rep["xte_rms_m"],
                     flight_time_s=rep["flight_time_s"],
                 )
+                for key in ("camera_on_m", "camera_off_m"):
+                    vals = [t[key] for t in tr if key in t]
+                    row[f"{key}_median"] = round(statistics.median(vals), 1) if vals else None
                 for key in (
                     "est_xte_first_m",
                     "true_xte_first_m",
@@ -308,6 +339,7 @@ def main() -> int:
                 f"     {f('est_xte_max_m_max')}/{f('true_xte_max_m_max')} {f('xte_rms_m')} "
                 f"{row.get('imaged_fraction_tolerant', math.nan):7.4f} {row['path_over_lb']:7.4f} "
                 f"{row.get('roll_max_deg', math.nan):4.0f} {row.get('npfg_period_s', math.nan):4.1f} "
+                f"{_num(row.get('camera_on_m_median'))}{_num(row.get('camera_off_m_median'))} "
                 f"{flight['wall_s']:5.0f}" + ("" if flight["landed"] else f"  {flight['error']}"),
                 flush=True,
             )

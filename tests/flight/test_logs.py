@@ -197,3 +197,20 @@ def test_the_transects_of_the_committed_flight() -> None:
     assert all(abs(e["xte_first_m"]) <= e["xte_max_m"] + 1e-9 < 4.0 for e in errors)
     # in the order flown
     assert [e["t_first_s"] for e in errors] == sorted(e["t_first_s"] for e in errors)
+
+
+def test_imaging_legs_follow_the_plans_switch_distance(tmp_path: Path) -> None:
+    from missions.cli.main import main as swathwing
+
+    legs = {}
+    for switch in (25, 15):
+        out = tmp_path / f"s{switch}"
+        args = ["plan", str(DATA / "field.geojson"), "-o", str(out), "--no-preview", "--quiet"]
+        assert swathwing([*args, "--spacing", "50", "--switch-distance", str(switch)]) == 0
+        plan = read_plan_dir(out)
+        assert plan.summary["switch_distance_m"] == switch
+        legs[switch] = measure.transects(plan.vehicles[0].sorties[0].legs)
+    # the camera items sit 10 m closer to the transects' ends: the imaging legs do not move
+    assert len(legs[25]) == len(legs[15]) == 5
+    for a, b in zip(legs[25], legs[15], strict=True):
+        assert np.allclose(np.asarray(a.coords), np.asarray(b.coords), atol=0.01)
