@@ -31,7 +31,7 @@ synthetic convex fields of `synthetic_fields`. For each, from our (min-turn) rou
 - path length: the coverage path, `Route.total_length` as the planner reports it less the
   transit from the launch pose to the first lane's lead-in: the transects, every transition
   (Dubins paths between lanes) and every lane's lead-in and run-out straight (PlanOptions
-  defaults, 30 m each). The route has no end pose, so there is no transit back. The bound has
+  defaults, LEAD_IN_M each). The route has no end pose, so there is no transit back. The bound has
   no launch term, and a launch point far enough away would fail any planner, so the bar is
   judged on the coverage path ("ratio"); the ratio with the transit from the start pose (100 m
   south-west of the field's bounding box, heading east, as in the table above; 141 m from a
@@ -46,7 +46,7 @@ synthetic convex fields of `synthetic_fields`. For each, from our (min-turn) rou
 
 The breakdown columns say where the excess goes: img = imaging length / (area / d) (a whole
 number of lanes; lanes run the full projection of their strip, so past slanted edges), ends = lead-ins + run-outs (km,
-60 m per lane: a flyability requirement), turn = mean transition between transects / U, skip =
+2 x LEAD_IN_M per lane: a flyability requirement), turn = mean transition between transects / U, skip =
 transitions that do not join neighbouring lanes (lanes ranked by their offset across the lane
 direction). An excess of the transitions over U comes from lane ends staggered along the lanes
 (slanted edges) and from lanes closer than d (a cell's lanes tile its width evenly, spacing at
