@@ -168,7 +168,10 @@ def resolve(c: Choices, field_properties: Mapping[str, Any], drawn_cells: int = 
         spacing=float(spacing),
         turn_radius=float(radius),
         lead_in=c.lead_in_m,
-        run_out=c.lead_in_m,
+        # the mission flies on straight to the camera-off item's waypoint, the switch distance
+        # past the exit (`build.mission`): the planner's run-out, its room before a no-fly zone
+        # and its turns start there
+        run_out=max(c.lead_in_m, settings.switch_distance_m),
         strategy=c.strategy,
         tour_solver=c.tour_solver,
         min_lane_length=settings.switch_distance_m,
