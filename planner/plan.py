@@ -41,18 +41,16 @@ _MIN_EDGE = 10.0
 _TRIM_SLIVER = 0.5
 _TRIM_MIN = 1.0
 
-LEAD_IN_M = 30.0
-"""Straight flight before and after every transect (the mission's run-out is never shorter
-than the switch distance, where the camera-off item's waypoint lies). Measured in PX4 v1.16
-SITL (tests/bench/bench_track.py: the 8.8 ha test field, R = 30, 45, 60 m, circumscribed turn
-polygons at 60°, calm and 5 m/s crosswind, one flight of 5 transects each): with PX4's own
-tuning (NPFG_PERIOD 10 s) 10 m is as good as 30 m at the first imaging metre (largest error
-1.4-2.1 m calm, 1.5-2.2 m in wind, against 1.2-2.2 and 2.3-3.6 m at 30 m), 0 m is not at
-R >= 45 m (2.6-2.8 m calm, 3.9 m in wind); with NPFG_PERIOD 5 s every lead-in from 0 to 30 m
-puts the aircraft within 1.3 m there. Beyond that the error is PX4's tracking, not the
-lead-in's (README, "Flying the lines"). It stays 30 m until the no-fly detours plan with a
-shorter one: at 10 and 20 m the transit from the last transect to the landing pattern finds
-no way around the zone on two random fields of tests/missions/test_properties.py."""
+LEAD_IN_M = 10.0
+"""Straight flight before and after every transect (`missions.settings` makes the run-out at
+least the switch distance, where the mission's camera-off item's waypoint lies). Measured in
+PX4 v1.16 SITL (tests/bench/bench_track.py: the 8.8 ha test field, R = 30, 45, 60 m,
+circumscribed turn polygons at 60°, calm and 5 m/s crosswind, one flight of 5 transects
+each): with PX4's own tuning (NPFG_PERIOD 10 s) 10 m is as good as 30 m at the first imaging
+metre (largest error 1.4-2.1 m calm, 1.5-2.2 m in wind, against 1.2-2.2 and 2.3-3.6 m at
+30 m), 0 m is not at R >= 45 m (2.6-2.8 m calm, 3.9 m in wind); with NPFG_PERIOD 5 s every
+lead-in from 0 to 30 m puts the aircraft within 1.3 m there. Beyond that the error is PX4's
+tracking, not the lead-in's (README, "Flying the lines")."""
 
 
 @dataclass(frozen=True)

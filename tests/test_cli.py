@@ -356,7 +356,10 @@ def test_a_team_plan_writes_its_split_to_edit_and_plan_again(tmp_path):
     b = json.loads(r.stdout)
     assert b["initial_split"].startswith("2 cells drawn")
     for u, v in zip(a["vehicles"], b["vehicles"], strict=True):
-        assert abs(u["path_length_m"] - v["path_length_m"]) < 1.0 and u["items"] == v["items"]
+        # cells.geojson's lon/lat move the lanes by up to 0.4 m, a turn by a few metres
+        # (4 m of 9.8 km with the 10 m lead-in): within 0.1 %, item for item
+        assert abs(u["path_length_m"] - v["path_length_m"]) < 1e-3 * u["path_length_m"]
+        assert u["items"] == v["items"]
     # a single vehicle's plan has no team split to write
     r = run("plan", field, "-o", tmp_path / "one", "--no-preview")
     assert r.returncode == 0 and not (tmp_path / "one" / "cells.geojson").exists()

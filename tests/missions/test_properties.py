@@ -19,7 +19,7 @@ from missions.aircraft.vehicle import MissionSettings
 from missions.build.check import violations
 from missions.job import JobPlan, plan_job, summary
 from planner.coverage import union_cells
-from planner.plan import PlanOptions
+from planner.plan import LEAD_IN_M, PlanOptions
 from tests.planner.test_decompose import orthogonal_polygon, star_polygon
 
 # random fields (stars, unions of rectangles, with holes) for one or two vehicles
@@ -40,7 +40,9 @@ def _field(seed: int, shape: str, holes: int) -> Polygon:
 def _plan(field: Polygon, zone: Polygon, launch: tuple, vehicles: int) -> JobPlan:
     job = LocalJob(LocalFrame(45.0, 7.0), (field,), ("random",), ({},), (zone,), ())
     mission = MissionSettings(trigger_distance_m=30.0)
-    options = PlanOptions(60.0, 40.0, min_lane_length=mission.switch_distance_m)
+    switch = mission.switch_distance_m
+    # as missions.settings resolves them: the run-out reaches the camera-off item's waypoint
+    options = PlanOptions(60.0, 40.0, run_out=max(LEAD_IN_M, switch), min_lane_length=switch)
     return plan_job(job, options, mission, [launch], vehicles=vehicles)
 
 
