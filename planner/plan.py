@@ -41,7 +41,7 @@ _MIN_EDGE = 10.0
 _TRIM_SLIVER = 0.5
 _TRIM_MIN = 1.0
 
-LEAD_IN_M = 10.0
+LEAD_IN_M = 30.0
 """Straight flight before and after every transect (`missions.settings` makes the run-out at
 least the switch distance, where the mission's camera-off item's waypoint lies). Measured in
 PX4 v1.16 SITL (tests/bench/bench_track.py: the 8.8 ha test field, R = 30, 45, 60 m,
@@ -50,7 +50,10 @@ each): with PX4's own tuning (NPFG_PERIOD 10 s) 10 m is as good as 30 m at the f
 metre (largest error 1.4-2.1 m calm, 1.5-2.2 m in wind, against 1.2-2.2 and 2.3-3.6 m at
 30 m), 0 m is not at R >= 45 m (2.6-2.8 m calm, 3.9 m in wind); with NPFG_PERIOD 5 s every
 lead-in from 0 to 30 m puts the aircraft within 1.3 m there. Beyond that the error is PX4's
-tracking, not the lead-in's (README, "Flying the lines")."""
+tracking, not the lead-in's (README, "Flying the lines"). The default stays 30 m until the
+planner is balanced for 10 m: with 10 m the bench's team splits lose balance (thesis hexagon x4
+1.007 -> 1.057, makespan / (single / 4) 1.056 -> 1.140) and fewer gaps are bridged
+(thesis-double-notch 13 -> 15 transects); `--lead-in 10` flies the shorter path today."""
 
 
 @dataclass(frozen=True)
