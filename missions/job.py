@@ -15,8 +15,9 @@ from shapely.ops import unary_union
 from geo.job import LocalJob
 from missions.aircraft.vehicle import MissionSettings
 from missions.build.check import check_missions, photo_count
-from missions.build.geometry import flown_length, imaging_spans, mission_polyline, span_polyline
+from missions.build.geometry import imaging_spans, mission_polyline, span_polyline
 from missions.build.mission import build_sorties, landing_pattern, takeoff_pose
+from missions.build.timing import flight_time
 from missions.errors import MissionError
 from missions.files.atomic import OutputDir
 from missions.files.drawing import plan_geojson, plan_kml
@@ -30,6 +31,7 @@ from planner.progress import report
 from planner.route import Route
 from planner.team import cell_options, plan_team
 from planner.team.fields import plan_team_fields
+from planner.wind import crab_angle
 
 
 @dataclass(frozen=True)
@@ -176,7 +178,7 @@ def plan_job(
         options.spacing,
         options.turn_radius,
         nofly=job.nofly,
-        switch=settings.switch_distance_m,
+        switch=settings.switch_distance,
         trigger=settings.trigger_distance_m,
     )
     plan = JobPlan(
@@ -305,7 +307,8 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
         # flight time from the launch point (and back to it after an RTL): what the endurance
         # bounds per sortie
         times = [
-            flown_length(s, plan.job.frame, v.launch) / settings.airspeed_ms for s in v.sorties
+            flight_time(s, plan.job.frame, v.launch, settings.airspeed_ms, settings.wind)
+            for s in v.sorties
         ]
         imaging = sum(m["imaging_length_m"] for m in checked)
         files = v.files(".plan")
@@ -332,8 +335,9 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
                 "path_length_m": round(length, 1),
                 "imaging_length_m": round(imaging, 1),
                 "flight_time_s": round(sum(times), 1),
+                **_in_wind(plan, v),
                 "photos": sum(
-                    photo_count(s, plan.job.frame, settings.switch_distance_m) for s in v.sorties
+                    photo_count(s, plan.job.frame, settings.switch_distance) for s in v.sorties
                 ),
                 "items": sum(m["items"] for m in checked),
             }
@@ -367,6 +371,14 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
         "bridge_m": round(lane_rules.bridge, 1),
         "altitude_m": round(settings.altitude_m, 2),
         "trigger_distance_m": round(settings.trigger_distance_m, 3),
+        "airspeed_ms": round(settings.airspeed_ms, 3),
+        # the wind planned for (calm: 0; a speed without direction is only a radius margin)
+        "wind": wind_summary(settings.wind),
+        **(
+            {}
+            if settings.switch_distance_m is None
+            else {"switch_distance_m": round(settings.switch_distance_m, 3)}
+        ),
         "cells": len(plan.cover.cells),
         "sum_min_altitude_m": round(plan.cover.msa, 1),
         "coverage_fraction": round(plan.check["coverage_fraction"], 5),
@@ -385,6 +397,35 @@ def summary(plan: JobPlan, used: dict | None = None) -> dict:
         **team,
         "settings": used or {},
         "vehicles": vehicles,
+    }
+
+
+def _in_wind(plan: JobPlan, v: VehiclePlan) -> dict:
+    """What the planned wind does to a vehicle's missions: the same missions' flight time in
+    calm air, and the largest crab angle on its transects (a camera fixed to the airframe
+    yaws its footprint by as much)."""
+    s = plan.settings
+    if s.wind == (0.0, 0.0):
+        return {}
+    calm = sum(flight_time(m, plan.job.frame, v.launch, s.airspeed_ms) for m in v.sorties)
+    headings = np.array([t.heading for t in v.route.transects])
+    beta = np.abs(crab_angle(s.airspeed_ms, s.wind, headings)) if len(headings) else [0.0]
+    return {
+        "calm_flight_time_s": round(calm, 1),
+        "crab_deg_max": round(math.degrees(float(np.max(beta))), 2),
+    }
+
+
+def wind_summary(wind: tuple[float, float]) -> dict:
+    """The planned wind as summary.json keeps it: speed, direction it blows from (degrees
+    true, None in calm), and the air's velocity east and north."""
+    speed = math.hypot(*wind)
+    frm = round(math.degrees(math.atan2(-wind[0], -wind[1])) % 360.0, 2) if speed > 0 else None
+    return {
+        "speed_ms": round(speed, 3),
+        "from_deg": frm,
+        "east_ms": round(wind[0], 4),
+        "north_ms": round(wind[1], 4),
     }
 
 
@@ -421,7 +462,7 @@ def write_outputs(
                 )
                 write_waypoints(stage / wf, items, home)
                 pts, camera = mission_polyline(items, frame)
-                spans = imaging_spans(pts, camera, plan.settings.switch_distance_m, cascade=False)
+                spans = imaging_spans(pts, camera, plan.settings.switch_distance, cascade=False)
                 geo_vehicles.append(
                     {
                         "id": v.id if len(v.sorties) == 1 else f"{v.id}.{j + 1}",

@@ -38,7 +38,16 @@ SITL): a mission of more items is flown in sorties."""
 ALTITUDE_M = 120.0  # survey altitude above home
 AIRSPEED_MS = 15.0  # survey airspeed (PX4's FW_AIRSPD_TRIM)
 BANK_DEG = 30.0  # bank limit of the turns the planner plans
-SWITCH_DISTANCE_M = 25.0  # PX4 runs a waypoint's items this far before it (px4-facts.md)
+SWITCH_TIME_S = 2.2
+"""PX4 switches past a waypoint on a straight continuation this long before reaching it, at
+the ground speed flown: NPFG's switch distance is its track-error bound (ground speed x
+NPFG_PERIOD x NPFG_DAMPING) x NPFG_SW_DST_MLT = 2.24 s with PX4 v1.16's defaults (10 s, 0.7,
+0.32). Measured in SITL (8.8 ha field, 5 transects per flight): 30.4 m at 13.8 m/s in calm air,
+12.2-12.9 m at 5.3-5.8 m/s upwind and 47.6-49.1 m at 21.7-21.9 m/s downwind in 8 m/s of wind:
+2.17-2.24 s."""
+SWITCH_DISTANCE_M = 25.0
+"""The switch distance calm-air missions are built with (px4-facts.md: 24-25 m at 14 m/s; 30 m
+measured since, SWITCH_TIME_S), and the shortest lane the camera switches on and off in."""
 TURN_STEP_DEG = 60.0  # arcs become circumscribed polygons, one vertex per this much turn
 TAKEOFF_PITCH_DEG = 15.0  # NAV_TAKEOFF param1 (QGC's fixed-wing default; PX4 keeps none)
 TAKEOFF_CLIMB_DEG = 10.0  # the climb angle that places the takeoff waypoint
@@ -46,17 +55,31 @@ LOITER_RADIUS_M = 80.0  # the landing pattern's NAV_LOITER_TO_ALT orbit
 APPROACH_ALTITUDE_M = 30.0  # altitude of that orbit, where the final glide starts
 GLIDE_SLOPE_DEG = 5.0  # final approach; at most PX4's FW_LND_ANG (+0.1) or PX4 refuses
 
+# How PX4 v1.16 flies the phases that are not level cruise (missions.build.timing), measured in
+# SITL (SIH airplane, calm air, takeoff and landing at 120 m / 30 m approach altitude):
+CLIMB_RATE_MS = 4.2  # takeoff to 120 m in 28.8 s (FW_T_CLMB_MAX 5 m/s less the ground roll)
+CLIMB_ANGLE_DEG = 25.0  # ... 257 m out along the line to the takeoff item
+SINK_RATE_MS = 1.6  # the landing orbit sinks 90 m to the approach altitude in 52-58 s
+LANDING_AIRSPEED_MS = 10.4  # final glide and roll-out: 407 m in 39.3 s
+LANDING_ROLLOUT_M = 46.0  # touchdown and roll-out past the NAV_LAND point
+
 __all__ = [
     "ALTITUDE_M",
     "AIRSPEED_MS",
     "APPROACH_ALTITUDE_M",
     "BANK_DEG",
+    "CLIMB_ANGLE_DEG",
+    "CLIMB_RATE_MS",
     "COVERAGE_MIN",
     "GLIDE_SLOPE_DEG",
+    "LANDING_AIRSPEED_MS",
+    "LANDING_ROLLOUT_M",
     "LEAD_IN_M",
     "LOITER_RADIUS_M",
     "MAX_ITEMS",
+    "SINK_RATE_MS",
     "SWITCH_DISTANCE_M",
+    "SWITCH_TIME_S",
     "TAKEOFF_CLIMB_DEG",
     "TAKEOFF_PITCH_DEG",
     "TRACKING_ERROR_M",

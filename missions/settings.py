@@ -16,9 +16,10 @@ from typing import Any
 from missions import rules
 from missions.aircraft.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP
 from missions.aircraft.profile import load_profile
-from missions.aircraft.vehicle import MissionSettings, turn_radius
+from missions.aircraft.vehicle import MissionSettings, check_wind, parse_wind, turn_radius
 from missions.errors import MissionError
 from planner.plan import PlanOptions
+from planner.wind import wind_vector
 
 
 @dataclass(frozen=True)
@@ -40,14 +41,14 @@ class Choices:
     turn_radius_m: float | None = None
     airspeed_ms: float | None = None
     bank_deg: float | None = None
-    wind_ms: float | None = None
+    wind: str | None = None  # 'SPEED[/FROM_DEG]', m/s and degrees true it blows from
     vehicles: int | None = None  # team size; None: one per drawn cell, else 1
     altitude_step_m: float = 0.0
     strategy: str = "min-turn"
     bridge: bool = True
     tour_solver: str = "local"
     lead_in_m: float = rules.LEAD_IN_M  # and run-out
-    switch_distance_m: float = rules.SWITCH_DISTANCE_M
+    switch_distance_m: float | None = None  # None: rules.SWITCH_TIME_S at the ground speed
     turn_step_deg: float = rules.TURN_STEP_DEG
     end: str = "land"
     glide_slope_deg: float = rules.GLIDE_SLOPE_DEG
@@ -94,14 +95,23 @@ def resolve(c: Choices, field_properties: Mapping[str, Any], drawn_cells: int = 
         (veh and veh.max_bank_deg, vsrc),
         (rules.BANK_DEG, "default"),
     )
-    wind = pick("wind_ms", (c.wind_ms, "--wind"), (veh and veh.wind_ms, vsrc), (0.0, "default"))
+    wind_text = pick(
+        "wind",
+        (c.wind, "--wind"),
+        (props.get("wind"), "field property wind"),
+        (veh and veh.wind_ms or None, vsrc),
+        (0.0, "default"),
+    )
+    where = used["wind"]["source"]
+    wind, wind_from = parse_wind(wind_text, where)
+    used["wind"]["value"] = wind_text if isinstance(wind_text, str) else wind
     if c.turn_radius_m is not None or (veh and veh.turn_radius_m):
         radius = pick(
             "turn_radius_m",
             (c.turn_radius_m, "--turn-radius"),
             (veh and veh.turn_radius_m, vsrc),
         )
-    elif c.airspeed_ms is not None or c.bank_deg is not None or c.wind_ms is not None or veh:
+    elif c.airspeed_ms is not None or c.bank_deg is not None or wind > 0 or veh:
         src = "from airspeed, bank and wind"
         radius = pick("turn_radius_m", (turn_radius(airspeed, bank, wind), src))
     else:
@@ -110,6 +120,8 @@ def resolve(c: Choices, field_properties: Mapping[str, Any], drawn_cells: int = 
             (props.get("turn_radius_m"), "field property turn_radius_m"),
             (turn_radius(airspeed, bank, wind), "default airspeed and bank"),
         )
+    if wind > 0:
+        check_wind(wind, airspeed, bank, float(radius), where)
     cam = None
     csrc = None
     if c.camera:
@@ -163,6 +175,7 @@ def resolve(c: Choices, field_properties: Mapping[str, Any], drawn_cells: int = 
         photos_in_turns=c.photos_in_turns,
         max_items=c.max_items,
         endurance_s=None if endurance is None else endurance * 60.0,
+        wind=(0.0, 0.0) if wind_from is None else wind_vector(wind, wind_from),
     )
     options = PlanOptions(
         spacing=float(spacing),
@@ -171,7 +184,7 @@ def resolve(c: Choices, field_properties: Mapping[str, Any], drawn_cells: int = 
         run_out=c.lead_in_m,
         strategy=c.strategy,
         tour_solver=c.tour_solver,
-        min_lane_length=settings.switch_distance_m,
+        min_lane_length=settings.max_switch_distance,
         bridge=c.bridge,
     )
     # drawn team cells say how many vehicles, unless the user does

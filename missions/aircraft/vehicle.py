@@ -9,6 +9,7 @@ from numbers import Real
 from missions import rules
 from missions.errors import MissionError
 from planner.path import Pose
+from planner.wind import ground_speed
 
 G = 9.80665  # standard gravity, m/s^2
 MAX_BANK_DEG = 60.0  # beyond this a small fixed wing loses too much lift margin to hold height
@@ -41,6 +42,51 @@ def turn_radius(airspeed_ms: float, bank_deg: float, wind_ms: float = 0.0) -> fl
     return (airspeed_ms + wind_ms) ** 2 / (G * math.tan(math.radians(bank_deg)))
 
 
+def parse_wind(text: object, where: str = "--wind") -> tuple[float, float | None]:
+    """(speed m/s, direction it blows from in degrees true, or None) of 'SPEED[/FROM_DEG]' (a
+    number: a speed of unknown direction); MissionError naming `where` and what is wrong."""
+    if isinstance(text, int | float) and not isinstance(text, bool):
+        speed, frm = float(text), None
+    elif isinstance(text, str):
+        head, sep, tail = text.strip().partition("/")
+        try:
+            speed = float(head)
+            frm = float(tail) if sep else None
+        except ValueError:
+            raise MissionError(
+                f"{where} '{text}': expected SPEED[/FROM_DEG] in m/s and degrees, e.g. 8/270"
+            ) from None
+    else:
+        raise MissionError(f"{where}: expected SPEED[/FROM_DEG], e.g. 8/270, got {text!r}")
+    if not math.isfinite(speed) or speed < 0:
+        raise MissionError(f"{where}: wind speed must be a number >= 0 m/s, got {speed:g}")
+    if frm is not None and not (math.isfinite(frm) and 0.0 <= frm <= 360.0):
+        off = f", {frm - 360:g} degrees past 360" if frm > 360 else ""
+        raise MissionError(
+            f"{where}: wind direction (where it blows from) must be 0-360 degrees, got {frm:g}{off}"
+        )
+    return speed, frm
+
+
+def check_wind(
+    speed_ms: float, airspeed_ms: float, bank_deg: float, radius_m: float, where: str = "--wind"
+) -> None:
+    """MissionError unless the aircraft has headway against this wind and its turns of
+    `radius_m` stay within `bank_deg` on every course (downwind they need the most)."""
+    if speed_ms >= airspeed_ms:
+        raise MissionError(
+            f"{where}: wind {speed_ms:g} m/s is at or above the airspeed {airspeed_ms:g} m/s "
+            f"({speed_ms - airspeed_ms:g} m/s over): no headway upwind"
+        )
+    need = math.degrees(math.atan((airspeed_ms + speed_ms) ** 2 / (G * radius_m)))
+    if need > bank_deg + 1e-6:
+        raise MissionError(
+            f"{where}: turns of radius {radius_m:g} m in {speed_ms:g} m/s of wind need "
+            f"{need:.1f} degrees of bank downwind, {need - bank_deg:.1f} more than the bank "
+            f"limit {bank_deg:g}: give a larger --turn-radius or drop it"
+        )
+
+
 @dataclass(frozen=True)
 class MissionSettings:
     """Everything the mission builder needs besides the route; validated on creation.
@@ -59,7 +105,9 @@ class MissionSettings:
     takeoff_climb_deg: float = rules.TAKEOFF_CLIMB_DEG
     airspeed_ms: float = rules.AIRSPEED_MS  # DO_CHANGE_SPEED after takeoff
     trigger_distance_m: float | None = None  # camera trigger distance; required to build
-    switch_distance_m: float = rules.SWITCH_DISTANCE_M
+    # how far before a waypoint PX4 switches past it on a straight leg; None: by the ground
+    # speed in a planned wind, else rules.SWITCH_DISTANCE_M (`switch_distance`)
+    switch_distance_m: float | None = None
     turn_step_deg: float = rules.TURN_STEP_DEG
     end: str = "land"  # 'land' (DO_LAND_START, loiter, land) or 'rtl' (MIS_TKO_LAND_REQ = 0)
     loiter_radius_m: float = rules.LOITER_RADIUS_M  # NAV_LOITER_TO_ALT orbit of the landing pattern
@@ -68,9 +116,12 @@ class MissionSettings:
     landing: Pose | None = None
     photos_in_turns: bool = False  # keep the camera on from the first transect to the last
     max_items: int = rules.MAX_ITEMS
-    # flight time of one sortie at airspeed_ms (the endurance less the operator's reserve);
-    # a longer mission is split into sorties. None: no limit
+    # flight time of one sortie (the endurance less the operator's reserve), flown at
+    # airspeed_ms in `wind`; a longer mission is split into sorties. None: no limit
     endurance_s: float | None = None
+    # the steady wind planned for: the air's velocity (east, north) in the local frame, m/s
+    # (planner.wind); (0, 0): calm, or a wind of unknown direction (a turn radius margin only)
+    wind: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         _positive("altitude_m", self.altitude_m)
@@ -93,7 +144,9 @@ class MissionSettings:
         _positive("airspeed_ms", self.airspeed_ms)
         if self.trigger_distance_m is not None:
             _positive("trigger_distance_m", self.trigger_distance_m)
-        if not _finite(self.switch_distance_m) or self.switch_distance_m < 0:
+        if self.switch_distance_m is not None and (
+            not _finite(self.switch_distance_m) or self.switch_distance_m < 0
+        ):
             raise MissionError(
                 f"switch_distance_m must be a number >= 0, got {self.switch_distance_m!r}"
             )
@@ -117,6 +170,13 @@ class MissionSettings:
             raise MissionError(f"max_items must be an integer >= 1, got {self.max_items!r}")
         if self.endurance_s is not None:
             _positive("endurance_s", self.endurance_s)
+        if len(self.wind) != 2 or not all(_finite(v) for v in self.wind):
+            raise MissionError(f"wind must be (east, north) numbers in m/s, got {self.wind!r}")
+        if math.hypot(*self.wind) >= self.airspeed_ms:
+            raise MissionError(
+                f"wind {math.hypot(*self.wind):g} m/s is at or above the airspeed "
+                f"{self.airspeed_ms:g} m/s: no headway upwind"
+            )
 
     def raised(self, metres: float) -> MissionSettings:
         """These settings with the survey, transit and takeoff altitudes `metres` higher (a
@@ -144,10 +204,28 @@ class MissionSettings:
         """Altitude of the takeoff item."""
         return self.altitude_m if self.takeoff_altitude_m is None else self.takeoff_altitude_m
 
+    def ground_speed(self, course: float) -> float:
+        """Ground speed (m/s) along a course (radians CCW from east) in the planned wind."""
+        return float(ground_speed(self.airspeed_ms, self.wind, course))
+
     @property
-    def sortie_reach_m(self) -> float | None:
-        """The longest path one sortie may fly (endurance x airspeed), or None."""
-        return None if self.endurance_s is None else self.endurance_s * self.airspeed_ms
+    def max_switch_distance(self) -> float:
+        """The longest switch distance on any course (downwind): the shortest lane the camera
+        can be switched on and off in (a shorter one would image past its end)."""
+        if self.switch_distance_m is not None or self.wind == (0.0, 0.0):
+            return self.switch_distance(0.0)
+        return rules.SWITCH_TIME_S * (self.airspeed_ms + math.hypot(*self.wind))
+
+    def switch_distance(self, course: float) -> float:
+        """How far before a waypoint PX4 switches past it (and runs the items after it) on a
+        straight leg flown along `course`: `switch_distance_m` if the settings fix one; in a
+        planned wind rules.SWITCH_TIME_S at the leg's ground speed; in calm air
+        rules.SWITCH_DISTANCE_M, the figure calm missions have always been built with."""
+        if self.switch_distance_m is not None:
+            return self.switch_distance_m
+        if self.wind == (0.0, 0.0):
+            return rules.SWITCH_DISTANCE_M
+        return rules.SWITCH_TIME_S * self.ground_speed(course)
 
     @property
     def turn_step(self) -> float:

@@ -13,6 +13,7 @@ from shapely.ops import unary_union
 from geo.frame import LocalFrame
 from missions import rules
 from missions.build.geometry import (
+    Switch,
     fillet_violations,
     imaging_in_fillets,
     imaging_spans,
@@ -31,7 +32,7 @@ def check_missions(
     radius: float,
     *,
     nofly: Sequence[Polygon] = (),
-    switch: float = rules.SWITCH_DISTANCE_M,
+    switch: Switch = rules.SWITCH_DISTANCE_M,
     trigger: float | None = None,
     tracking: float = rules.TRACKING_ERROR_M,
 ) -> dict:
@@ -41,9 +42,10 @@ def check_missions(
     (`nofly_field_fraction`) and the coverage of the rest (`coverage_outside_nofly_fraction`).
 
     The camera is modelled as PX4 executes it: items after waypoint k take effect `switch`
-    metres before k (the per-leg model of DESIGN.md). With the camera's `trigger` distance the
-    report adds `predicted_imaged_fraction` (`predicted_imaged`): what the photos of the flight
-    will image, of the field outside any no-fly zones.
+    metres before k (the per-leg model of DESIGN.md; by the leg's course in wind). With the
+    camera's `trigger` distance the report adds `predicted_imaged_fraction`
+    (`predicted_imaged`): what the photos of the flight will image, of the field outside any
+    no-fly zones.
     """
     area = unary_union(list(fields))
     holes = unary_union([Polygon(r) for f in fields for r in f.interiors])
@@ -166,7 +168,7 @@ def enforce(report: dict, landing: bool = True) -> None:
         )
 
 
-def photo_count(items: Sequence[MissionItem], frame: LocalFrame, switch: float) -> int:
+def photo_count(items: Sequence[MissionItem], frame: LocalFrame, switch: Switch) -> int:
     """Photos a mission takes: one at each camera start, then one per trigger distance."""
     pts, camera = mission_polyline(items, frame)
     spans = imaging_spans(pts, camera, switch, cascade=False)

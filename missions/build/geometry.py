@@ -10,13 +10,14 @@ Three facts shape PX4 fixed-wing missions (../shared/px4-facts.md):
   must fit in its length (`fillet_violations`). Imaging must not reach into a fillet
   (`imaging_in_fillets`): the aircraft would be banking while it takes pictures.
 - PX4 runs the DO items that follow waypoint k when it switches past k, which on a straight
-  continuation happens about S = 25 m before k (`imaging_spans`).
+  continuation happens S = 2.2 s x ground speed before k (about 30 m at 14 m/s in calm air;
+  `imaging_spans`, rules.SWITCH_TIME_S).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -214,20 +215,39 @@ def _cumulative(points: np.ndarray) -> np.ndarray:
     return np.concatenate(([0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))))
 
 
+Switch = float | Callable[[float], float]
+"""How far before a waypoint PX4 switches past it: metres, or metres for the course (radians
+CCW from east) of the leg into it (`MissionSettings.switch_distance`: by ground speed in wind)."""
+
+
+def switch_distances(points: np.ndarray, switch: Switch) -> np.ndarray:
+    """Per vertex of a polyline (k, 2), the switch distance on the leg into it (0 at the first)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    if not callable(switch):
+        out = np.full(len(pts), float(switch))
+    else:
+        d = np.diff(pts, axis=0)
+        out = np.array([0.0] + [switch(math.atan2(v[1], v[0])) for v in d])
+    if len(out):
+        out[0] = 0.0
+    return out
+
+
 def imaging_spans(
     points: np.ndarray,
     camera_after: Sequence[bool | None],
-    switch: float,
+    switch: Switch,
     cascade: bool = True,
 ) -> list[tuple[float, float]]:
     """Stretches (s0, s1), in metres along the polyline, flown with the camera on, as PX4 does.
 
     `camera_after[k]` is the camera state set by the items that follow vertex k (None: no camera
-    item there). PX4 runs those items when it switches past vertex k: `switch` metres before
-    reaching it, but not before vertex k is the current target, i.e. not before the switch past
-    vertex k-1 (`cascade`: a leg shorter than `switch` passes the early switch on). With
-    `cascade=False` the switch is only clipped to the start of the leg into k, the simpler model
-    of ../shared/tools/verify_plan.py; the two agree wherever legs are longer than `switch`.
+    item there). PX4 runs those items when it switches past vertex k: `switch` metres (of the
+    leg into k) before reaching it, but not before vertex k is the current target, i.e. not
+    before the switch past vertex k-1 (`cascade`: a leg shorter than `switch` passes the early
+    switch on). With `cascade=False` the switch is only clipped to the start of the leg into
+    k, the simpler model of ../shared/tools/verify_plan.py; the two agree wherever legs are
+    longer than `switch`.
     """
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     if len(pts) != len(camera_after):
@@ -236,11 +256,12 @@ def imaging_spans(
         return []
     pos = _cumulative(pts)
     total = float(pos[-1])
+    ahead = switch_distances(pts, switch)
     at = np.empty(len(pts))
     at[0] = 0.0
     for k in range(1, len(pts)):
         floor = at[k - 1] if cascade else pos[k - 1]
-        at[k] = max(pos[k] - switch, floor)
+        at[k] = max(pos[k] - ahead[k], floor)
     spans: list[tuple[float, float]] = []
     on_since: float | None = None
     for k, state in enumerate(camera_after):

@@ -52,7 +52,6 @@ from missions.aircraft.vehicle import MissionSettings
 from missions.build.geometry import (
     POSE_TOL_M,
     POSE_TOL_RAD,
-    landing_orbits,
     leading_straight,
     path_end_pose,
     path_start_pose,
@@ -60,6 +59,7 @@ from missions.build.geometry import (
     same_pose,
     wrap_angle,
 )
+from missions.build.timing import Clock, Place
 from missions.errors import MissionError
 from missions.item import (
     DO_CHANGE_SPEED,
@@ -206,7 +206,6 @@ class _Builder:
         self._detour_map = None  # planner.detour.NoFlyMap, built on first need
         self.radius = float(route.turn_radius)
         self.step = settings.turn_step
-        self.switch = float(settings.switch_distance_m)
         self.n = len(route.transects)
         self._turns: dict[int, np.ndarray] = {}
 
@@ -223,21 +222,27 @@ class _Builder:
         p = np.asarray(t.entry) - self.route.lead_in * _unit(t.heading)
         return (float(p[0]), float(p[1]), t.heading)
 
+    def switch(self, j: int) -> float:
+        """How far before a waypoint on transect j's line PX4 switches past it (by the ground
+        speed along it in the planned wind)."""
+        return self.settings.switch_distance(self.route.transects[j].heading)
+
     def run_out_pose(self, j: int, extended: bool = True) -> Pose:
         """Pose at the end of transect j's run-out (extended to the switch distance if shorter)."""
         t = self.route.transects[j]
-        length = max(self.route.run_out, self.switch) if extended else self.route.run_out
+        length = max(self.route.run_out, self.switch(j)) if extended else self.route.run_out
         p = np.asarray(t.exit) + length * _unit(t.heading)
         return (float(p[0]), float(p[1]), t.heading)
 
-    def _usable(self, path: tuple[Segment, ...], start: Pose, end: Pose) -> bool:
-        """True if `path` starts at the planned run-out `start`, ends at `end`, and stays
+    def _usable(self, path: tuple[Segment, ...], j: int, end: Pose) -> bool:
+        """True if `path` starts at transect j's planned run-out, ends at `end`, and stays
         straight for at least the switch distance after the transect's exit."""
         p0, p1 = path_start_pose(path), path_end_pose(path)
         if p0 is None or p1 is None:
             return False
         room = self.route.run_out + leading_straight(path)
-        return same_pose(p0, start) and same_pose(p1, end) and self.switch <= room + POSE_TOL_M
+        start = self.run_out_pose(j, False)
+        return same_pose(p0, start) and same_pose(p1, end) and self.switch(j) <= room + POSE_TOL_M
 
     def _collinear_ahead(self, a: Pose, b: Pose) -> bool:
         """True if pose b lies on a's line, same heading: the aircraft just flies on."""
@@ -293,7 +298,7 @@ class _Builder:
                 verts = np.empty((0, 2))
             else:
                 start = self.run_out_pose(j - 1)
-                if not self._usable(path, self.run_out_pose(j - 1, False), lead_in):
+                if not self._usable(path, j - 1, lead_in):
                     path = self.transit(start, lead_in)
                 verts = self.encode(path, start[:2], lead_in[:2])
             self._turns[j] = verts
@@ -327,8 +332,8 @@ class _Builder:
         s = self.settings
         t = self.route.transects[j]
         u = _unit(t.heading)
-        a = np.asarray(t.entry) + self.switch * u
-        b = np.asarray(t.exit) + self.switch * u
+        a = np.asarray(t.entry) + self.switch(j) * u
+        b = np.asarray(t.exit) + self.switch(j) * u
         on = not s.photos_in_turns or first
         off = not s.photos_in_turns or last
         out: list[_Entry] = []
@@ -353,7 +358,7 @@ class _Builder:
         out: list[_Entry] = []
         if s.end == "rtl":
             end = path_end_pose(planned)
-            if end is not None and self._usable(planned, self.run_out_pose(j, False), end):
+            if end is not None and self._usable(planned, j, end):
                 for v in self.encode(planned, start[:2], end[:2]):
                     alt = s.transit_altitude
                     out.append(_Entry(NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0), (v[0], v[1]), alt))
@@ -361,7 +366,7 @@ class _Builder:
             return out
         pat = landing_pattern(self.launch, s, start[:2])
         self._check_pattern(pat)
-        if planned and self._usable(planned, self.run_out_pose(j, False), pat.entry):
+        if planned and self._usable(planned, j, pat.entry):
             path = planned
         else:
             path = self.transit(start, pat.entry)
@@ -460,39 +465,39 @@ def build_sorties(
     nofly: NoFly = None,
 ) -> list[tuple[MissionItem, ...]]:
     """The route as consecutive missions of at most settings.max_items items each, each flying
-    at most settings.sortie_reach_m (as `flown_length` measures it) if the settings give an
-    endurance.
+    at most settings.endurance_s (as `timing.flight_time` measures it: at the ground speeds of
+    the planned wind) if the settings give an endurance.
 
     Each sortie takes off, flies as many consecutive transects as fit, and lands; the next one
     resumes at the following transect, so no lane is imaged twice. Arguments as build_mission.
     """
     b = _Builder(route, settings, launch, nofly)
-    cap, reach = settings.max_items, settings.sortie_reach_m
+    cap, limit = settings.max_items, settings.endurance_s
     min_tail = 1 if settings.end == "rtl" else LANDING_ITEMS
     sorties: list[tuple[MissionItem, ...]] = []
     i = 0
     while i < b.n:
         body = b.head(i)  # the sortie so far, without transect j's end and the tail
-        walked = _walk(0.0, b.launch[:2], body)  # (its path length, where it ends)
+        walked = _clock(b).walk(_places(body))  # its flight time so far, where it ends
         best: int | None = None
         for j in range(i, b.n):
             if j > i:
                 turn = b.turn_entries(j)
                 body += turn
-                walked = _walk(*walked, turn)
+                walked.walk(_places(turn))
             closing = b.transect(j, j == i, True)
             if len(body) + len(closing) + min_tail > cap:
                 break
-            upto = _walk(*walked, closing)
-            if reach is not None and upto[0] > reach:
+            upto = walked.copy().walk(_places(closing))
+            if limit is not None and upto.time > limit:
                 break  # flying on only adds to it
             tail = b.tail(j)
-            fits = reach is None or _finish(*upto, tail, b.launch, settings.altitude_m) <= reach
+            fits = limit is None or _finish(upto, tail) <= limit
             if len(body) + len(closing) + len(tail) <= cap and fits:
                 best = j
             more = b.transect(j, j == i, False)
             body += more
-            walked = _walk(*walked, more)
+            walked.walk(_places(more))
         if best is None:
             alone = b.sortie(i, i)
             if len(alone) > cap:
@@ -500,7 +505,7 @@ def build_sorties(
                     f"max_items = {cap} is too small: transect {i} alone needs {len(alone)} "
                     "items with its takeoff and landing"
                 )
-            need = _finish(0.0, b.launch[:2], alone, b.launch, 0.0) / settings.airspeed_ms
+            need = _finish(_clock(b), alone)
             raise MissionError(
                 f"the endurance ({settings.endurance_s / 60:.1f} min) is too short: transect "
                 f"{i} alone needs {need / 60:.1f} min of flight with its takeoff and landing"
@@ -510,20 +515,21 @@ def build_sorties(
     return sorties
 
 
-def _walk(length: float, at: Point, entries: Sequence[_Entry]) -> tuple[float, Point]:
-    """(length, end) of a path of that length ending at `at`, on through the entries."""
-    for e in entries:
-        if e.xy is not None:
-            length += math.hypot(e.xy[0] - at[0], e.xy[1] - at[1])
-            at = e.xy
-    return length, at
+def _clock(b: _Builder) -> Clock:
+    """A flight-time clock at the launch point, at the airspeed in the planned wind."""
+    return Clock(b.launch[:2], b.settings.airspeed_ms, b.settings.wind)
 
 
-def _finish(length: float, at: Point, tail: Sequence[_Entry], launch: Pose, alt: float) -> float:
-    """Length of the whole sortie, from a path so far at altitude `alt` and its tail:
-    `flown_length` of its items, made as the sortie grows."""
-    length += landing_orbits([(e.command, e.params, e.xy, e.alt) for e in tail if e.xy], alt)
-    length, at = _walk(length, at, tail)
+def _places(entries: Sequence[_Entry]) -> list[Place]:
+    """The positional entries as `timing.Place`s."""
+    return [(e.command, e.params, e.xy, e.alt) for e in entries if e.xy is not None]
+
+
+def _finish(clock: Clock, tail: Sequence[_Entry]) -> float:
+    """Flight time of a sortie flown so far (`clock`, left as it is) and then its tail: what
+    `timing.flight_time` gives its items, made as the sortie grows."""
+    c = clock.copy().walk(_places(tail))
     if tail and tail[-1].command == NAV_RETURN_TO_LAUNCH:
-        length += math.hypot(launch[0] - at[0], launch[1] - at[1])
-    return length
+        c.finish()
+        c.return_to_launch()
+    return c.finish()

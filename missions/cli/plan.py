@@ -149,7 +149,7 @@ def _choices(args: argparse.Namespace) -> Choices:
         turn_radius_m=args.turn_radius,
         airspeed_ms=args.airspeed,
         bank_deg=args.bank,
-        wind_ms=args.wind,
+        wind=args.wind,
         vehicles=args.vehicles,
         altitude_step_m=args.altitude_step,
         strategy=args.strategy,
@@ -295,6 +295,15 @@ def _print_summary(info: dict, out: str) -> None:
             f"no-fly zones cover {100 * info['nofly_field_fraction']:.2f} % of the field (not "
             f"imaged); coverage of the rest {100 * info['coverage_outside_nofly_fraction']:.2f} %"
         )
+    wind = info.get("wind") or {}
+    if wind.get("from_deg") is not None:
+        for v in info["vehicles"]:
+            print(
+                f"vehicle {v['id']}: in {wind['speed_ms']:g} m/s of wind from "
+                f"{wind['from_deg']:g} degrees {v['flight_time_s'] / 60:.1f} min of flight "
+                f"({v['calm_flight_time_s'] / 60:.1f} min in calm air), crabbed up to "
+                f"{v['crab_deg_max']:.1f} degrees on the transects"
+            )
     print()
     print(_table(info))
     for v in info["vehicles"]:
@@ -482,7 +491,11 @@ def _add_plan(sub: Any) -> None:
     g.add_argument("--airspeed", type=_positive, metavar="M/S", help="survey airspeed (15)")
     g.add_argument("--bank", type=_positive, metavar="DEG", help="maximum bank angle (30)")
     g.add_argument(
-        "--wind", type=_non_negative, metavar="M/S", help="wind margin for the turn radius (0)"
+        "--wind",
+        metavar="SPEED[/FROM_DEG]",
+        help="steady wind, m/s and the direction it blows from (degrees true): turns, flight "
+        "time, sorties and camera switching are planned in it; a speed alone is a turn radius "
+        "margin for any direction (default: the field's property wind, else calm)",
     )
     g = p.add_argument_group("mission")
     g.add_argument(
@@ -547,9 +560,9 @@ def _add_plan(sub: Any) -> None:
     g.add_argument(
         "--switch-distance",
         type=_non_negative,
-        default=rules.SWITCH_DISTANCE_M,
         metavar="M",
-        help="how far before a waypoint PX4 runs the items after it (camera on/off placement)",
+        help="how far before a waypoint PX4 runs the items after it (camera on/off placement; "
+        f"default: {rules.SWITCH_TIME_S:g} s at each leg's ground speed, PX4's NPFG switch)",
     )
     g.add_argument(
         "--turn-step",

@@ -20,7 +20,9 @@ from shapely.geometry.base import BaseGeometry
 
 from geo.frame import LocalFrame
 from missions import rules
-from missions.build.geometry import imaging_spans, mission_polyline, span_polyline
+from missions.aircraft.vehicle import MissionSettings
+from missions.build.geometry import Switch, imaging_spans, mission_polyline, span_polyline
+from missions.errors import MissionError
 from missions.files.mission import fence_from_plan, read_plan_items
 from missions.flight.errors import FlightError
 from missions.item import DO_SET_CAM_TRIGG_DIST, MissionItem
@@ -115,14 +117,21 @@ def _local(frame: LocalFrame, poly: Polygon) -> Polygon:
     return shapely.make_valid(frame.geometry_to_local(poly))
 
 
-def imaging_legs(items: list[MissionItem], frame: LocalFrame) -> list[LineString]:
+def imaging_legs(items: list[MissionItem], frame: LocalFrame, switch: Switch) -> list[LineString]:
     """The legs of a mission imaged as PX4 flies it (`imaging_spans`: a camera item after
-    waypoint k takes effect SWITCH_DISTANCE_M before k), one straight piece per leg."""
+    waypoint k takes effect `switch` before k), one straight piece per leg: collinear pieces
+    (a transect through its camera waypoint) are one."""
     pts, camera = mission_polyline(items, frame)
     legs = []
-    for s0, s1 in imaging_spans(pts, camera, rules.SWITCH_DISTANCE_M, cascade=False):
+    for s0, s1 in imaging_spans(pts, camera, switch, cascade=False):
         line = span_polyline(pts, s0, s1)
-        for a, b in zip(line[:-1], line[1:], strict=True):
+        keep = [line[0]]
+        for a, b, c in zip(line[:-2], line[1:-1], line[2:], strict=True):
+            u, v = b - a, c - b
+            if abs(u[0] * v[1] - u[1] * v[0]) > 1e-9 * np.hypot(*u) * np.hypot(*v) or u @ v <= 0:
+                keep.append(b)
+        keep.append(line[-1])
+        for a, b in zip(keep[:-1], keep[1:], strict=True):
             if np.hypot(*(b - a)) > 0:
                 legs.append(LineString([a, b]))
     return legs
@@ -132,6 +141,31 @@ def _trigger(items: list[MissionItem]) -> float | None:
     dist = [it.params[0] for it in items if it.command == DO_SET_CAM_TRIGG_DIST]
     dist = [d for d in dist if d > 0]
     return float(dist[0]) if dist else None
+
+
+def planned_wind(summary: dict) -> tuple[float, float]:
+    """The wind a plan was made for (summary.json `wind`: east, north m/s); calm if none."""
+    wind = summary.get("wind") or {}
+    try:
+        return (float(wind.get("east_ms", 0.0)), float(wind.get("north_ms", 0.0)))
+    except (TypeError, ValueError):
+        raise FlightError(f"summary.json: wind is not numbers: {wind!r}") from None
+
+
+def _switch(summary: dict) -> Switch:
+    """The plan's camera switch model (summary.json: airspeed, wind, a fixed switch distance);
+    a plan written before the wind was planned for: the fixed distance of its day."""
+    if "airspeed_ms" not in summary:
+        return rules.SWITCH_DISTANCE_M
+    try:
+        settings = MissionSettings(
+            airspeed_ms=float(summary["airspeed_ms"]),
+            wind=planned_wind(summary),
+            switch_distance_m=summary.get("switch_distance_m"),
+        )
+    except (TypeError, ValueError, MissionError) as e:
+        raise FlightError(f"summary.json: airspeed_ms, wind or switch_distance_m: {e}") from None
+    return settings.switch_distance
 
 
 def read_plan_dir(path: str | Path) -> PlanDir:
@@ -156,6 +190,7 @@ def read_plan_dir(path: str | Path) -> PlanDir:
         raise FlightError(f"{root / 'summary.json'}: no lane_spacing_m") from None
 
     planned = {int(v["id"]): v for v in summary.get("vehicles") or [] if "id" in v}
+    switch = _switch(summary)
     found: dict[int, list[tuple[int, Path]]] = {}
     for p in root.iterdir():
         if (m := _PLAN_FILE.fullmatch(p.name)) and p.is_file():
@@ -182,7 +217,7 @@ def read_plan_dir(path: str | Path) -> PlanDir:
                     items=tuple(items),
                     home=(float(home[0]), float(home[1]), alt),
                     planned_time_s=times.get(p.name),
-                    legs=tuple(imaging_legs(items, frame)),
+                    legs=tuple(imaging_legs(items, frame, switch)),
                     trigger_m=_trigger(items),
                     fence=tuple(tuple(r) for r in fence_from_plan(doc)),
                 )

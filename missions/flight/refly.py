@@ -22,7 +22,7 @@ from missions import rules
 from missions.aircraft.vehicle import MissionSettings
 from missions.build.check import CheckFailed, enforce
 from missions.errors import MissionError
-from missions.flight.plandir import PlanDir
+from missions.flight.plandir import PlanDir, planned_wind
 from missions.job import plan_job, write_outputs
 from planner.errors import PlanningError
 from planner.plan import PlanOptions
@@ -63,8 +63,9 @@ def write_refly(plan: PlanDir, gaps: Sequence[Polygon], out_dir: str | Path) -> 
         altitude_m=_setting(plan, "altitude_m", float(plan.summary.get("altitude_m", 120.0))),
         airspeed_ms=_setting(plan, "airspeed_ms", rules.AIRSPEED_MS),
         trigger_distance_m=plan.trigger_m,
+        wind=planned_wind(plan.summary),
     )
-    options = PlanOptions(plan.spacing_m, radius, min_lane_length=settings.switch_distance_m)
+    options = PlanOptions(plan.spacing_m, radius, min_lane_length=settings.max_switch_distance)
     lat, lon, _ = plan.vehicles[0].sorties[0].home
     x, y = plan.frame.to_local(np.array([lon]), np.array([lat]))
     job = LocalJob(

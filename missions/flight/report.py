@@ -18,6 +18,8 @@ The report (flown.json), for the team and per vehicle (`vehicles`, each with its
 - `flight_time_s` (takeoff to touchdown, summed over a vehicle's sorties; the team's: its
   longest vehicle) and `planned_flight_time_s` (summary.json); `distance_m` (track length,
   takeoff to touchdown); `photos` and `planned_photos`;
+- `first_photo_max_m`, `last_photo_max_m`: the largest distance, early or late, of a planned
+  imaging leg's first photo from its start and of its last photo from its end;
 - `planned_coverage_fraction` and `predicted_imaged_fraction`: the plan's own figures
   (summary.json): the file's geometry, and its prediction of `imaged_fraction`;
 - `armed`, `landed` (every sortie), `error` (what went wrong, with PX4's reason);
@@ -139,6 +141,19 @@ def _gap_summary(polys: list) -> dict:
     }
 
 
+def _ends(ends: list[np.ndarray]) -> dict:
+    """The photos at the transects' ends (`measure.photo_ends`): the largest distance of a
+    first photo from its transect's start and of a last photo from its end, either way."""
+    both = np.vstack(ends) if ends else np.empty((0, 2))
+    both = both[~np.isnan(both).any(axis=1)]
+    if not len(both):
+        return {"first_photo_max_m": None, "last_photo_max_m": None}
+    return {
+        "first_photo_max_m": round(float(np.abs(both[:, 0]).max()), 2),
+        "last_photo_max_m": round(float(np.abs(both[:, 1]).max()), 2),
+    }
+
+
 def _round(x: float | None, nd: int = 1) -> float | None:
     return None if x is None else round(float(x), nd)
 
@@ -172,6 +187,11 @@ def _vehicle_report(plan: PlanDir, v: Vehicle, flights: list[_Flight], sysid: in
             }
         )
     errors = [f"sortie {s['sortie']}: {s['error']}" for s in sorties if s["error"]]
+    ends = [
+        measure.photo_ends(f.photos, list(f.sortie.legs), plan.spacing_m / 2)
+        for f in good
+        if f.photos is not None
+    ]
     return {
         "id": v.id,
         "sysid": sysid,
@@ -184,6 +204,7 @@ def _vehicle_report(plan: PlanDir, v: Vehicle, flights: list[_Flight], sysid: in
         "distance_m": round(sum(f.distance_m for f in flights), 1),
         "photos": int(sum(len(log.photo_t) for log in logs)),
         "planned_photos": v.planned_photos,
+        **_ends(ends),
         "sorties": sorties,
         "error": "; ".join(errors) or None,
     }
@@ -230,6 +251,10 @@ def _report(
         "distance_m": round(sum(v["distance_m"] for v in vehicles), 1),
         "photos": sum(v["photos"] for v in vehicles),
         "planned_photos": sum(planned_photos) if planned_photos else None,
+        **{
+            k: max((v[k] for v in vehicles if v[k] is not None), default=None)
+            for k in ("first_photo_max_m", "last_photo_max_m")
+        },
         "gaps": _gap_summary(gaps),
         "gaps_tolerant": _gap_summary(gaps_tol),
         "vehicles": vehicles,

@@ -7,6 +7,7 @@ import pytest
 from shapely.geometry import LineString, box
 
 from geo.frame import LocalFrame
+from missions import rules
 from missions.aircraft.vehicle import MissionSettings
 from missions.build.geometry import (
     circumscribed_vertices,
@@ -20,6 +21,7 @@ from missions.build.geometry import (
     point_at,
 )
 from missions.build.mission import build_mission, build_sorties, landing_pattern, takeoff_pose
+from missions.build.timing import flight_time
 from missions.errors import MissionError
 from missions.item import (
     DO_CHANGE_SPEED,
@@ -96,7 +98,10 @@ def make_route(
 
 
 def settings(**kw) -> MissionSettings:
-    return MissionSettings(**{"trigger_distance_m": 20.0, **kw})
+    # the builder with a fixed switch distance (the switch model in wind: test_wind_plan.py)
+    return MissionSettings(
+        **{"trigger_distance_m": 20.0, "switch_distance_m": rules.SWITCH_DISTANCE_M, **kw}
+    )
 
 
 def polyline(items):
@@ -528,14 +533,18 @@ def _flown(items) -> float:
     return flown_length(items, FRAME, LAUNCH)
 
 
+def _time(items, s: MissionSettings) -> float:
+    return flight_time(items, FRAME, LAUNCH, s.airspeed_ms, s.wind)
+
+
 @pytest.mark.parametrize("end", ["land", "rtl"])
 def test_sorties_split_within_the_endurance(end: str) -> None:
     route = make_route(n=8)
     whole = build_sorties(route, FRAME, settings(end=end), LAUNCH)
     assert len(whole) == 1
-    # 70 % of the whole mission per sortie, at 15 m/s (a sortie's takeoff, transits and
-    # landing are half of it)
-    s = settings(end=end, endurance_s=0.7 * _flown(whole[0]) / 15.0)
+    # 70 % of the whole mission per sortie (a sortie's takeoff, transits and landing are half
+    # of it)
+    s = settings(end=end, endurance_s=0.7 * _time(whole[0], settings(end=end)))
     sorties = build_sorties(route, FRAME, s, LAUNCH)
     assert len(sorties) >= 2
     counts = []
@@ -543,7 +552,7 @@ def test_sorties_split_within_the_endurance(end: str) -> None:
     for items in sorties:
         cmds = [it.command for it in items]
         assert cmds[0] == NAV_TAKEOFF and cmds.count(NAV_TAKEOFF) == 1
-        assert _flown(items) <= s.sortie_reach_m + 1e-3
+        assert _time(items, s) <= s.endurance_s + 1e-6
         pts, flags = polyline(items)
         spans = imaging_spans(pts, flags, 25.0)
         counts.append(len(spans))
@@ -557,7 +566,7 @@ def test_sorties_split_within_the_endurance(end: str) -> None:
         first = sum(counts[:k])
         grown = Route(LAUNCH, route.transects[first : first + counts[k] + 1], (), 30.0, 30.0, R)
         (items,) = build_sorties(grown, FRAME, settings(end=end), LAUNCH)
-        assert _flown(items) > s.sortie_reach_m
+        assert _time(items, s) > s.endurance_s
 
 
 def test_flown_length_counts_the_landing_orbit_by_hand() -> None:

@@ -147,5 +147,6 @@ def test_settings_refuse_bad_values(kwargs: dict, word: str) -> None:
 def test_settings_defaults() -> None:
     s = MissionSettings()
     assert (s.altitude_m, s.transit_altitude, s.clearance_altitude) == (120.0, 120.0, 120.0)
-    assert (s.switch_distance_m, s.turn_step_deg, s.end, s.max_items) == (25.0, 60.0, "land", 500)
+    assert (s.switch_distance_m, s.turn_step_deg, s.end, s.max_items) == (None, 60.0, "land", 500)
+    assert s.switch_distance(0.0) == s.max_switch_distance == 25.0  # calm: as it always was
     assert s.approach_distance == pytest.approx(30.0 / math.tan(math.radians(5.0)))

@@ -41,7 +41,9 @@ def planned(tmp_path_factory: pytest.TempPathFactory) -> Path:
     props = job.field_properties[0]
     settings = MissionSettings(trigger_distance_m=20.0)
     options = PlanOptions(
-        props["lane_spacing_m"], props["turn_radius_m"], min_lane_length=settings.switch_distance_m
+        props["lane_spacing_m"],
+        props["turn_radius_m"],
+        min_lane_length=settings.max_switch_distance,
     )
     out = tmp_path_factory.mktemp("preview") / "out"
     write_outputs(plan_job(job, options, settings), out)

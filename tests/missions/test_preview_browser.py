@@ -71,7 +71,9 @@ def page(tmp_path_factory: pytest.TempPathFactory) -> Path:
     props = job.field_properties[0]
     settings = MissionSettings(trigger_distance_m=30.0)
     options = PlanOptions(
-        props["lane_spacing_m"], props["turn_radius_m"], min_lane_length=settings.switch_distance_m
+        props["lane_spacing_m"],
+        props["turn_radius_m"],
+        min_lane_length=settings.max_switch_distance,
     )
     out = tmp_path_factory.mktemp("browser") / "team"
     write_outputs(plan_job(job, options, settings, vehicles=2), out, preview=False)

@@ -40,7 +40,7 @@ def _field(seed: int, shape: str, holes: int) -> Polygon:
 def _plan(field: Polygon, zone: Polygon, launch: tuple, vehicles: int) -> JobPlan:
     job = LocalJob(LocalFrame(45.0, 7.0), (field,), ("random",), ({},), (zone,), ())
     mission = MissionSettings(trigger_distance_m=30.0)
-    options = PlanOptions(60.0, 40.0, min_lane_length=mission.switch_distance_m)
+    options = PlanOptions(60.0, 40.0, min_lane_length=mission.max_switch_distance)
     return plan_job(job, options, mission, [launch], vehicles=vehicles)
 
 

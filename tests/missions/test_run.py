@@ -30,7 +30,7 @@ def _plan(name: str, tmp_path: Path, **mission) -> tuple[dict, Path, object]:
     options = PlanOptions(
         props["lane_spacing_m"],
         props["turn_radius_m"],
-        min_lane_length=settings.switch_distance_m,
+        min_lane_length=settings.max_switch_distance,
     )
     plan = plan_job(job, options, settings)
     out = tmp_path / name
@@ -51,7 +51,7 @@ def test_every_bench_mission_passes_the_rules(tmp_path, mission_raw, name):
         plan.options.spacing,
         plan.options.turn_radius,
         nofly=job.nofly,
-        switch=plan.settings.switch_distance_m,
+        switch=plan.settings.switch_distance,
     )
     assert violations(report) == []
     assert report["coverage_fraction"] >= 0.995
@@ -109,7 +109,9 @@ def test_team_missions_split_the_field_and_pass_the_rules(tmp_path, mission_raw,
     props = job.field_properties[0]
     settings = MissionSettings(trigger_distance_m=30.0)
     options = PlanOptions(
-        props["lane_spacing_m"], props["turn_radius_m"], min_lane_length=settings.switch_distance_m
+        props["lane_spacing_m"],
+        props["turn_radius_m"],
+        min_lane_length=settings.max_switch_distance,
     )
     plan = plan_job(job, options, settings, vehicles=3)
     info = write_outputs(plan, tmp_path / "team", preview=False)
@@ -131,7 +133,9 @@ def test_a_team_stacked_by_altitude_flies_each_vehicle_at_its_own(tmp_path):
     props = job.field_properties[0]
     settings = MissionSettings(trigger_distance_m=30.0, transit_altitude_m=100.0)
     options = PlanOptions(
-        props["lane_spacing_m"], props["turn_radius_m"], min_lane_length=settings.switch_distance_m
+        props["lane_spacing_m"],
+        props["turn_radius_m"],
+        min_lane_length=settings.max_switch_distance,
     )
     plan = plan_job(job, options, settings, vehicles=3, altitude_step_m=20.0)
     info = write_outputs(plan, tmp_path / "stacked", preview=False)
@@ -165,7 +169,9 @@ def test_drawn_team_cells_are_flown_by_the_vehicles_they_name(tmp_path):
     props = job.field_properties[0]
     settings = MissionSettings(trigger_distance_m=30.0)
     options = PlanOptions(
-        props["lane_spacing_m"], props["turn_radius_m"], min_lane_length=settings.switch_distance_m
+        props["lane_spacing_m"],
+        props["turn_radius_m"],
+        min_lane_length=settings.max_switch_distance,
     )
     plan = plan_job(job, options, settings, vehicles=3, reopt=False)
     info = write_outputs(plan, tmp_path / "drawn", preview=False)
@@ -206,7 +212,7 @@ def test_a_team_over_several_fields_flies_them_all(tmp_path):
     path.write_text(json.dumps(doc))
     job = load([path])
     settings = MissionSettings(trigger_distance_m=30.0)
-    options = PlanOptions(50.0, 40.0, min_lane_length=settings.switch_distance_m)
+    options = PlanOptions(50.0, 40.0, min_lane_length=settings.max_switch_distance)
     plan = plan_job(job, options, settings, vehicles=3)
     info = write_outputs(plan, tmp_path / "team", preview=False)
     assert violations(plan.check) == [] and plan.check["coverage_fraction"] >= 0.995
