@@ -9,12 +9,18 @@ and `summary.json` keeps them under `settings`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from missions import rules
-from missions.aircraft.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP
+from missions.aircraft.camera import (
+    DEFAULT_FRONT_OVERLAP,
+    DEFAULT_SIDE_OVERLAP,
+    crabbed_overlaps,
+    hold_overlaps,
+)
 from missions.aircraft.profile import load_profile
 from missions.aircraft.vehicle import MissionSettings, check_wind, parse_wind, turn_radius
 from missions.errors import MissionError
@@ -135,6 +141,24 @@ def resolve(c: Choices, field_properties: Mapping[str, Any], drawn_cells: int = 
             side_overlap=side,
         )
         csrc = f"camera '{camera.name}', {cam.gsd_cm:.2f} cm/px, overlaps {front:g}/{side:g} %"
+        if wind_from is not None and wind > 0 and not (veh and veh.camera_yaw_gimbal):
+            # lanes across the wind fly crabbed by asin(w / V): the footprint yaws with the
+            # airframe; spacing and trigger narrowed where the overlaps would not hold
+            beta = math.asin(wind / airspeed)
+            held = hold_overlaps(cam, beta)
+            eff = crabbed_overlaps(cam, beta)
+            used["crab_deg"] = {
+                "value": round(math.degrees(beta), 2),
+                "source": f"asin(wind / airspeed), lanes across the wind: overlaps "
+                f"{eff[0]:.1f}/{eff[1]:.1f} % with the calm-air spacing"
+                + (
+                    ""
+                    if held == cam
+                    else f", {held.lane_spacing_m:.1f} m spacing, {held.trigger_distance_m:.1f} "
+                    "m trigger to keep them"
+                ),
+            }
+            cam = held
     elif c.gsd_cm or c.front_overlap is not None or c.side_overlap is not None:
         raise MissionError("--gsd, --front-overlap and --side-overlap need --camera")
     altitude = pick(
@@ -176,6 +200,8 @@ def resolve(c: Choices, field_properties: Mapping[str, Any], drawn_cells: int = 
         max_items=c.max_items,
         endurance_s=None if endurance is None else endurance * 60.0,
         wind=(0.0, 0.0) if wind_from is None else wind_vector(wind, wind_from),
+        # the landing orbit must be flyable at the turn radius (a wide one in strong wind)
+        loiter_radius_m=max(rules.LOITER_RADIUS_M, float(radius)),
     )
     options = PlanOptions(
         spacing=float(spacing),

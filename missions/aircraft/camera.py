@@ -10,7 +10,7 @@ overlap), trigger distance = frontal footprint * (1 - front overlap). Pixels are
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from numbers import Real
 
 from missions.errors import MissionError
@@ -115,6 +115,56 @@ class CameraPlan:
     side_overlap: float  # percent
     lane_spacing_m: float
     trigger_distance_m: float
+
+
+def _chord(y: float, a: float, b: float, beta: float) -> float:
+    """Length along the track of a footprint (half sizes a along, b across) yawed by beta, at
+    lateral offset y: a plateau, then falling linearly to 0 at the rotated corner."""
+    c, s = math.cos(beta), math.sin(beta)
+    y1, y2 = abs(b * c - a * s), a * s + b * c
+    top = 2 * a if s < 1e-12 else min(2 * a / c, 2 * b / s)
+    y = abs(y)
+    if y <= y1:
+        return top
+    return 0.0 if y >= y2 else top * (y2 - y) / (y2 - y1)
+
+
+def crabbed_overlaps(plan: CameraPlan, beta: float) -> tuple[float, float]:
+    """(front, side) overlap in percent that a camera fixed to the airframe keeps on the ground
+    when the aircraft flies crabbed by `beta` (radians): the footprint yaws by beta, so at a
+    lateral offset y consecutive photos share their chord along the track less the trigger
+    distance (front, at the seam between lanes), and a lane's photos cover without a gap the
+    band where that chord reaches the trigger distance (side: the lane spacing against it)."""
+    a, b = plan.footprint_front_m / 2, plan.footprint_side_m / 2
+    d, sp = plan.trigger_distance_m, plan.lane_spacing_m
+    seam = _chord(sp / 2, a, b, beta)
+    front = 100.0 * (1.0 - d / seam) if seam > 0 else -math.inf
+    # the band: bisect the offset where the chord falls to d
+    lo, hi = 0.0, a + b
+    if _chord(0.0, a, b, beta) < d:
+        return front, -math.inf
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _chord(mid, a, b, beta) >= d else (lo, mid)
+    return front, 100.0 * (1.0 - sp / (2 * lo))
+
+
+def hold_overlaps(plan: CameraPlan, beta: float) -> CameraPlan:
+    """The camera plan with lane spacing and trigger distance narrowed (never widened) until
+    the crabbed footprint keeps the overlaps asked for (`crabbed_overlaps`)."""
+    out = plan
+    for _ in range(100):
+        front, side = crabbed_overlaps(out, beta)
+        if front >= plan.front_overlap - 1e-6 and side >= plan.side_overlap - 1e-6:
+            return out
+        a, b = out.footprint_front_m / 2, out.footprint_side_m / 2
+        spacing, trigger = out.lane_spacing_m, out.trigger_distance_m
+        if side < plan.side_overlap:
+            spacing *= 0.99
+        if front < plan.front_overlap:
+            trigger = min(trigger, (1 - plan.front_overlap / 100) * _chord(spacing / 2, a, b, beta))
+        out = replace(out, lane_spacing_m=spacing, trigger_distance_m=trigger)
+    return out
 
 
 # Built-in cameras. Sensor sizes, image sizes and focal lengths from the makers' published

@@ -22,6 +22,7 @@ class Vehicle:
     endurance_min: float
     turn_radius_m: float | None = None
     wind_ms: float = 0.0
+    camera_yaw_gimbal: bool = False  # the camera is held to the track: no crab in its footprint
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,13 @@ def _number(table: dict, key: str, where: str, required: bool = True) -> float |
     return float(v)
 
 
+def _flag(table: dict, key: str, where: str) -> bool:
+    v = table.get(key, False)
+    if not isinstance(v, bool):
+        raise MissionError(f"{where}: '{key}' must be true or false, got {v!r}")
+    return v
+
+
 def _parse(doc: dict, source: str) -> tuple[dict[str, Vehicle], dict[str, Camera]]:
     vehicles: dict[str, Vehicle] = {}
     cameras: dict[str, Camera] = {}
@@ -81,6 +89,7 @@ def _parse(doc: dict, source: str) -> tuple[dict[str, Vehicle], dict[str, Camera
             _number(t, "endurance_min", where),
             _number(t, "turn_radius_m", where, required=False),
             _number(t, "wind_ms", where, required=False) or 0.0,
+            _flag(t, "camera_yaw_gimbal", where),
         )
         if not (v.airspeed_ms > 0 and 0 < v.max_bank_deg <= 60 and v.endurance_min > 0):
             raise MissionError(

@@ -9,8 +9,9 @@ from missions.cli.main import main as swathwing
 
 REPO = Path(__file__).resolve().parents[2]
 DATA = REPO / "tests" / "data" / "flight-small"
-# PX4 instances 20-29 are this suite's (others on the machine use lower numbers)
-FIRST_INSTANCE = 20
+# PX4 instances 20-29 are this suite's (others on the machine use lower numbers);
+# $SWATHWING_TEST_INSTANCE moves them (a machine shared with other suites)
+FIRST_INSTANCE = int(os.environ.get("SWATHWING_TEST_INSTANCE", "20"))
 
 
 def px4_build() -> Path | None:

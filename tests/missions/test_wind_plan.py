@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from missions import rules
+from missions.aircraft.camera import PRESETS, crabbed_overlaps, hold_overlaps
 from missions.aircraft.vehicle import MissionSettings
 from missions.build.geometry import imaging_spans, mission_polyline, span_polyline
 from missions.build.mission import build_mission, build_sorties
@@ -170,3 +171,46 @@ def test_bad_wind_is_one_line_and_writes_nothing(
     for w in words:
         assert w in err
     assert not out.exists()
+
+
+def test_a_crabbed_footprint_keeps_its_overlaps_or_the_lanes_close_up() -> None:
+    cam = PRESETS["sony-rx100-iii"].plan(altitude_m=120.0, front_overlap=30.0, side_overlap=60.0)
+    assert crabbed_overlaps(cam, 0.0) == pytest.approx((30.0, 60.0))
+    beta = math.asin(8.0 / 15.0)  # lanes across 8 m/s at 15 m/s
+    front, side = crabbed_overlaps(cam, beta)
+    assert side < 55.0  # the yawed footprint's corners open the seams between lanes
+    held = hold_overlaps(cam, beta)
+    assert held.lane_spacing_m < cam.lane_spacing_m
+    f2, s2 = crabbed_overlaps(held, beta)
+    assert f2 >= 30.0 - 1e-6 and s2 >= 60.0 - 1e-6
+    # a high front overlap widens the band a lane's photos cover: nothing to narrow
+    high = PRESETS["sony-rx100-iii"].plan(altitude_m=120.0, front_overlap=70.0, side_overlap=60.0)
+    assert hold_overlaps(high, beta) == high
+
+
+def _crab_plan(tmp_path: Path, profile: str | None) -> dict:
+    out = tmp_path / ("gimbal" if profile else "fixed")
+    more = ["--profile", profile, "--vehicle", "wing"] if profile else ["--airspeed", "15"]
+    args = ["plan", str(FIELD), "-o", str(out), "--no-preview", "--camera", "sony-rx100-iii"]
+    assert (
+        swathwing([*args, "--front-overlap", "30", "--side-overlap", "60", *more, "--wind", "8/0"])
+        == 0
+    )
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_plan_narrows_the_lanes_for_the_crab_unless_the_camera_is_gimballed(
+    tmp_path: Path,
+) -> None:
+    fixed = _crab_plan(tmp_path, None)
+    assert fixed["settings"]["crab_deg"]["value"] == pytest.approx(32.23, abs=0.01)
+    toml = tmp_path / "p.toml"
+    toml.write_text(
+        "[vehicles.wing]\nairspeed_ms = 15.0\nmax_bank_deg = 30.0\nendurance_min = 60.0\n"
+        "camera_yaw_gimbal = true\n"
+    )
+    gimbal = _crab_plan(tmp_path, str(toml))
+    assert "crab_deg" not in gimbal["settings"]
+    assert fixed["lane_spacing_m"] < gimbal["lane_spacing_m"] * 0.85
+    # the landing orbit widens to the turn radius the wind asks for: (15 + 8)^2 / (g tan 30)
+    assert fixed["turn_radius_m"] > 80.0
