@@ -149,24 +149,26 @@ def points_in(t: np.ndarray, intervals: Sequence[tuple[float, float]]) -> np.nda
     return mask
 
 
-def photo_ends(
-    photos: np.ndarray, legs: Sequence[LineString], half_width: float, reach: float = 60.0
-) -> np.ndarray:
+def photo_ends(photos: np.ndarray, legs: Sequence[LineString], half_width: float) -> np.ndarray:
     """Per planned imaging leg, how far its first photo lies after the leg's start and its
     last photo before the leg's end (m, along the leg; negative: before the start, past the
-    end), counting the photos within `half_width` of the leg's line and `reach` of its ends
-    (rows of NaN for a leg without one): (k, 2)."""
+    end), counting the photos nearer to this leg than to any other and within `half_width`
+    of its line (rows of NaN for a leg without one): (k, 2)."""
     pts = np.asarray(photos, dtype=float).reshape(-1, 2)
     out = np.full((len(legs), 2), np.nan)
+    if not len(pts) or not len(legs):
+        return out
+    dist = shapely.distance(shapely.points(pts)[:, None], np.asarray(legs, dtype=object)[None, :])
+    nearest = np.argmin(dist, axis=1)
     for k, leg in enumerate(legs):
         a, b = np.asarray(leg.coords[0]), np.asarray(leg.coords[-1])
         length = float(np.hypot(*(b - a)))
-        if length <= LENGTH_EPS or not len(pts):
+        if length <= LENGTH_EPS:
             continue
         u = (b - a) / length
-        along = (pts - a) @ u
-        across = np.abs((pts - a) @ np.array([-u[1], u[0]]))
-        near = (across <= half_width) & (along >= -reach) & (along <= length + reach)
+        own = pts[nearest == k]
+        along = (own - a) @ u
+        near = np.abs((own - a) @ np.array([-u[1], u[0]])) <= half_width
         if np.any(near):
             out[k] = (float(along[near].min()), float(length - along[near].max()))
     return out

@@ -92,3 +92,17 @@ def test_wind_from_the_west_blows_east() -> None:
     assert (n, e) == pytest.approx((0.0, 8.0), abs=1e-9)
     n, e = wind_ne(5.0, 0.0)  # from the north: towards the south
     assert (n, e) == pytest.approx((-5.0, 0.0), abs=1e-9)
+
+
+def test_photo_ends_measure_each_legs_first_and_last_photo() -> None:
+    legs = [LineString([(0.0, 0.0), (100.0, 0.0)]), LineString([(130.0, 0.0), (230.0, 0.0)])]
+    photos = np.array(
+        [(2.0, 0.5), (35.0, 0.0), (68.0, -0.3), (101.0, 0.0)]  # 2 m late, 1 m past the end
+        + [(126.0, 0.0), (160.0, 0.0), (190.0, 1.0), (220.0, 0.0)]  # 4 m early, 10 m short
+        + [(50.0, 40.0)]  # another lane's photo: too far off the line
+    )
+    ends = measure.photo_ends(photos, legs, 25.0)
+    # each photo goes to its nearest leg: 101 to the first, 126 to the second across the gap
+    assert ends[0] == pytest.approx([2.0, -1.0])
+    assert ends[1] == pytest.approx([-4.0, 10.0])
+    assert np.isnan(measure.photo_ends(photos[:0], legs, 25.0)).all()
