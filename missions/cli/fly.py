@@ -94,6 +94,12 @@ def _print_flown(report: dict, where: str) -> None:
         f"flown {_pct(report.get('predicted_imaged_fraction'))}; "
         f"{gaps.get('count', 0)} gaps, {gaps.get('area_m2', 0.0):.0f} m2"
     )
+    if report.get("first_photo_max_m") is not None:
+        print(
+            f"photos at the transect ends: every first one within "
+            f"{report['first_photo_max_m']:.1f} m of its start, every last one within "
+            f"{report['last_photo_max_m']:.1f} m of its end"
+        )
     print(f"written to {where}: flown.json, flown.geojson")
 
 
