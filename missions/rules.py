@@ -59,7 +59,7 @@ GLIDE_SLOPE_DEG = 5.0  # final approach; at most PX4's FW_LND_ANG (+0.1) or PX4 
 # SITL (SIH airplane, calm air, takeoff and landing at 120 m / 30 m approach altitude):
 CLIMB_RATE_MS = 4.2  # takeoff to 120 m in 28.8 s (FW_T_CLMB_MAX 5 m/s less the ground roll)
 CLIMB_ANGLE_DEG = 25.0  # ... 257 m out along the line to the takeoff item
-SINK_RATE_MS = 1.6  # the landing orbit sinks 90 m to the approach altitude in 52-58 s
+SINK_RATE_MS = 1.8  # the landing orbit sinks 90 m to the approach altitude at 1.55-2.2 m/s
 LANDING_AIRSPEED_MS = 10.4  # final glide and roll-out: 407 m in 39.3 s
 LANDING_ROLLOUT_M = 46.0  # touchdown and roll-out past the NAV_LAND point
 
