@@ -12,6 +12,7 @@ adjacent strips only just touch).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -149,24 +150,37 @@ def points_in(t: np.ndarray, intervals: Sequence[tuple[float, float]]) -> np.nda
     return mask
 
 
-def photo_ends(photos: np.ndarray, legs: Sequence[LineString], half_width: float) -> np.ndarray:
+def photo_ends(
+    photos: np.ndarray,
+    legs: Sequence[LineString],
+    half_width: float,
+    headings: np.ndarray | None = None,
+) -> np.ndarray:
     """Per planned imaging leg, how far its first photo lies after the leg's start and its
     last photo before the leg's end (m, along the leg; negative: before the start, past the
     end), counting the photos nearer to this leg than to any other and within `half_width`
-    of its line (rows of NaN for a leg without one): (k, 2)."""
+    of its line (rows of NaN for a leg without one): (k, 2). With the `headings` the photos
+    were taken on (radians), a photo only counts for legs flown within 45 degrees of it (not
+    for a crossing leg's end)."""
     pts = np.asarray(photos, dtype=float).reshape(-1, 2)
     out = np.full((len(legs), 2), np.nan)
     if not len(pts) or not len(legs):
         return out
     dist = shapely.distance(shapely.points(pts)[:, None], np.asarray(legs, dtype=object)[None, :])
+    if headings is not None:
+        ends = [(np.asarray(g.coords[0]), np.asarray(g.coords[-1])) for g in legs]
+        leg_h = np.array([math.atan2(b[1] - a[1], b[0] - a[0]) for a, b in ends])
+        turn = np.abs((np.asarray(headings)[:, None] - leg_h[None, :] + math.pi) % (2 * math.pi))
+        dist = np.where(np.abs(turn - math.pi) <= math.pi / 4, dist, np.inf)
     nearest = np.argmin(dist, axis=1)
+    usable = np.isfinite(dist[np.arange(len(pts)), nearest])
     for k, leg in enumerate(legs):
         a, b = np.asarray(leg.coords[0]), np.asarray(leg.coords[-1])
         length = float(np.hypot(*(b - a)))
         if length <= LENGTH_EPS:
             continue
         u = (b - a) / length
-        own = pts[nearest == k]
+        own = pts[(nearest == k) & usable]
         along = (own - a) @ u
         near = np.abs((own - a) @ np.array([-u[1], u[0]])) <= half_width
         if np.any(near):

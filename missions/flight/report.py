@@ -70,6 +70,7 @@ class _Flight:
     xy: np.ndarray | None = None
     photos: np.ndarray | None = None
     photo_lines: list[LineString] | None = None
+    photo_headings: np.ndarray | None = None
     camera_lines: list[LineString] | None = None
     xte: np.ndarray | None = None
     distance_m: float = 0.0
@@ -96,6 +97,7 @@ def _local_flight(plan: PlanDir, sortie: Sortie, log: FlightLog) -> _Flight:
     hdg = measure.headings(f.xy)
     k = np.clip(np.searchsorted(f.t, log.photo_t), 0, max(0, len(f.t) - 1))
     f.photo_lines = measure.photo_lines(f.photos, trig, hdg[k].tolist() if len(hdg) else None)
+    f.photo_headings = hdg[k] if len(hdg) else None
     on = log.camera_on()
     if not log.camera and len(log.photo_t):
         # no vehicle_command in the log: the camera counts as on from each run's first photo
@@ -188,7 +190,7 @@ def _vehicle_report(plan: PlanDir, v: Vehicle, flights: list[_Flight], sysid: in
         )
     errors = [f"sortie {s['sortie']}: {s['error']}" for s in sorties if s["error"]]
     ends = [
-        measure.photo_ends(f.photos, list(f.sortie.legs), plan.spacing_m / 2)
+        measure.photo_ends(f.photos, list(f.sortie.legs), plan.spacing_m / 2, f.photo_headings)
         for f in good
         if f.photos is not None
     ]

@@ -106,3 +106,17 @@ def test_photo_ends_measure_each_legs_first_and_last_photo() -> None:
     assert ends[0] == pytest.approx([2.0, -1.0])
     assert ends[1] == pytest.approx([-4.0, 10.0])
     assert np.isnan(measure.photo_ends(photos[:0], legs, 25.0)).all()
+
+
+def test_photo_ends_leave_a_crossing_legs_photos_to_it() -> None:
+    """A photo taken flying north at the start of an east-going leg belongs to the northward
+    leg it was taken on, when the headings are known."""
+    east = LineString([(0.0, 0.0), (100.0, 0.0)])
+    north = LineString([(0.6, -100.0), (0.6, 0.3)])
+    photos = np.array([(0.5, 0.05), (30.0, 0.0), (98.0, 0.0), (0.6, -50.0)])
+    headings = np.array([math.pi / 2, 0.0, 0.0, math.pi / 2])
+    blind = measure.photo_ends(photos, [east, north], 25.0)
+    assert blind[0][0] == pytest.approx(0.5)  # the crossing leg's photo taken for the start
+    seen = measure.photo_ends(photos, [east, north], 25.0, headings)
+    assert seen[0] == pytest.approx([30.0, 2.0])
+    assert seen[1][1] == pytest.approx(0.25)
