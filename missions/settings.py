@@ -9,18 +9,25 @@ and `summary.json` keeps them under `settings`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from missions import rules
-from missions.aircraft.camera import DEFAULT_FRONT_OVERLAP, DEFAULT_SIDE_OVERLAP
+from missions.aircraft.camera import (
+    DEFAULT_FRONT_OVERLAP,
+    DEFAULT_SIDE_OVERLAP,
+    crabbed_overlaps,
+    hold_overlaps,
+)
 from missions.aircraft.profile import Vehicle, load_profile
-from missions.aircraft.vehicle import MissionSettings, turn_radius
+from missions.aircraft.vehicle import MissionSettings, check_wind, parse_wind, turn_radius
 from missions.errors import MissionError
 from missions.terrain import Dem, Terrain
 from planner.plan import PlanOptions
+from planner.wind import wind_vector
 
 
 @dataclass(frozen=True)
@@ -42,14 +49,14 @@ class Choices:
     turn_radius_m: float | None = None
     airspeed_ms: float | None = None
     bank_deg: float | None = None
-    wind_ms: float | None = None
+    wind: str | None = None  # 'SPEED[/FROM_DEG]', m/s and degrees true it blows from
     vehicles: int | None = None  # team size; None: one per drawn cell, else 1
     altitude_step_m: float = 0.0
     strategy: str = "min-turn"
     bridge: bool = True
     tour_solver: str = "local"
     lead_in_m: float = rules.LEAD_IN_M  # and run-out
-    switch_distance_m: float = rules.SWITCH_DISTANCE_M
+    switch_distance_m: float | None = None  # None: rules.SWITCH_TIME_S at the ground speed
     turn_step_deg: float = rules.TURN_STEP_DEG
     end: str = "land"
     glide_slope_deg: float = rules.GLIDE_SLOPE_DEG
@@ -109,14 +116,23 @@ def resolve(
         (veh and veh.max_bank_deg, vsrc),
         (rules.BANK_DEG, "default"),
     )
-    wind = pick("wind_ms", (c.wind_ms, "--wind"), (veh and veh.wind_ms, vsrc), (0.0, "default"))
+    wind_text = pick(
+        "wind",
+        (c.wind, "--wind"),
+        (props.get("wind"), "field property wind"),
+        (veh and veh.wind_ms or None, vsrc),
+        (0.0, "default"),
+    )
+    where = used["wind"]["source"]
+    wind, wind_from = parse_wind(wind_text, where)
+    used["wind"]["value"] = wind_text if isinstance(wind_text, str) else wind
     if c.turn_radius_m is not None or (veh and veh.turn_radius_m):
         radius = pick(
             "turn_radius_m",
             (c.turn_radius_m, "--turn-radius"),
             (veh and veh.turn_radius_m, vsrc),
         )
-    elif c.airspeed_ms is not None or c.bank_deg is not None or c.wind_ms is not None or veh:
+    elif c.airspeed_ms is not None or c.bank_deg is not None or wind > 0 or veh:
         src = "from airspeed, bank and wind"
         radius = pick("turn_radius_m", (turn_radius(airspeed, bank, wind), src))
     else:
@@ -125,6 +141,8 @@ def resolve(
             (props.get("turn_radius_m"), "field property turn_radius_m"),
             (turn_radius(airspeed, bank, wind), "default airspeed and bank"),
         )
+    if wind > 0:
+        check_wind(wind, airspeed, bank, float(radius), where)
     cam = None
     csrc = None
     if c.camera:
@@ -138,6 +156,24 @@ def resolve(
             side_overlap=side,
         )
         csrc = f"camera '{camera.name}', {cam.gsd_cm:.2f} cm/px, overlaps {front:g}/{side:g} %"
+        if wind_from is not None and wind > 0 and not (veh and veh.camera_yaw_gimbal):
+            # lanes across the wind fly crabbed by asin(w / V): the footprint yaws with the
+            # airframe; spacing and trigger narrowed where the overlaps would not hold
+            beta = math.asin(wind / airspeed)
+            held = hold_overlaps(cam, beta)
+            eff = crabbed_overlaps(cam, beta)
+            used["crab_deg"] = {
+                "value": round(math.degrees(beta), 2),
+                "source": f"asin(wind / airspeed), lanes across the wind: overlaps "
+                f"{eff[0]:.1f}/{eff[1]:.1f} % with the calm-air spacing"
+                + (
+                    ""
+                    if held == cam
+                    else f", {held.lane_spacing_m:.1f} m spacing, {held.trigger_distance_m:.1f} "
+                    "m trigger to keep them"
+                ),
+            }
+            cam = held
     elif c.gsd_cm or c.front_overlap is not None or c.side_overlap is not None:
         raise MissionError("--gsd, --front-overlap and --side-overlap need --camera")
     altitude = pick(
@@ -197,6 +233,9 @@ def resolve(
         max_items=c.max_items,
         endurance_s=None if endurance is None else endurance * 60.0,
         terrain=terrain,
+        wind=(0.0, 0.0) if wind_from is None else wind_vector(wind, wind_from),
+        # the landing orbit must be flyable at the turn radius (a wide one in strong wind)
+        loiter_radius_m=max(rules.LOITER_RADIUS_M, float(radius)),
     )
     options = PlanOptions(
         spacing=float(spacing),
@@ -205,10 +244,10 @@ def resolve(
         # the mission flies on straight to the camera-off item's waypoint, the switch distance
         # past the exit (`build.mission`): the planner's run-out, its room before a no-fly zone
         # and its turns start there
-        run_out=max(c.lead_in_m, settings.switch_distance_m),
+        run_out=max(c.lead_in_m, settings.max_switch_distance),
         strategy=c.strategy,
         tour_solver=c.tour_solver,
-        min_lane_length=settings.switch_distance_m,
+        min_lane_length=settings.max_switch_distance,
         bridge=c.bridge,
     )
     # drawn team cells say how many vehicles, unless the user does

@@ -26,6 +26,7 @@ class Vehicle:
     climb_rate_ms: float | None = None
     sink_rate_ms: float | None = None
     max_landing_slope_deg: float | None = None
+    camera_yaw_gimbal: bool = False  # the camera is held to the track: no crab in its footprint
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,13 @@ def _number(table: dict, key: str, where: str, required: bool = True) -> float |
     return float(v)
 
 
+def _flag(table: dict, key: str, where: str) -> bool:
+    v = table.get(key, False)
+    if not isinstance(v, bool):
+        raise MissionError(f"{where}: '{key}' must be true or false, got {v!r}")
+    return v
+
+
 def _parse(doc: dict, source: str) -> tuple[dict[str, Vehicle], dict[str, Camera]]:
     vehicles: dict[str, Vehicle] = {}
     cameras: dict[str, Camera] = {}
@@ -89,6 +97,7 @@ def _parse(doc: dict, source: str) -> tuple[dict[str, Vehicle], dict[str, Camera
                 _number(t, k, where, required=False) or None
                 for k in ("climb_rate_ms", "sink_rate_ms", "max_landing_slope_deg")
             ),
+            _flag(t, "camera_yaw_gimbal", where),
         )
         if not (v.airspeed_ms > 0 and 0 < v.max_bank_deg <= 60 and v.endurance_min > 0):
             raise MissionError(

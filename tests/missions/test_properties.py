@@ -40,7 +40,7 @@ def _field(seed: int, shape: str, holes: int) -> Polygon:
 def _plan(field: Polygon, zone: Polygon, launch: tuple, vehicles: int) -> JobPlan:
     job = LocalJob(LocalFrame(45.0, 7.0), (field,), ("random",), ({},), (zone,), ())
     mission = MissionSettings(trigger_distance_m=30.0)
-    switch = mission.switch_distance_m
+    switch = mission.max_switch_distance
     # as missions.settings resolves them: the run-out reaches the camera-off item's waypoint
     options = PlanOptions(60.0, 40.0, run_out=max(LEAD_IN_M, switch), min_lane_length=switch)
     return plan_job(job, options, mission, [launch], vehicles=vehicles)
