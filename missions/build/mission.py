@@ -454,7 +454,9 @@ class _Builder:
             [k + 1 < len(entries) and entries[k + 1].xy is None for k in chain], dtype=bool
         )
         keep_from = t[:-1] + POSE_TOL_M
-        keep_to = np.maximum(t[1:], np.where(runs_items[1:], self.switch, 0.0)) + POSE_TOL_M
+        keep_to = (
+            np.maximum(t[1:], np.where(runs_items[1:], s.max_switch_distance, 0.0)) + POSE_TOL_M
+        )
         keep_to[-1] += self.radius  # the last leg ends where the landing orbit (or RTL) begins
         prof = follow(pts, heights, fixed, keep_from, keep_to, terrain, s.airspeed_ms)
         self.last_profile = prof

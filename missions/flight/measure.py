@@ -216,6 +216,7 @@ def transect_errors(
                 "xte_rms_m": round(float(np.sqrt(np.mean(leg**2))), 3),
             }
         )
+    return out
 
 
 def photo_ends(
