@@ -68,9 +68,9 @@ def test_flown_on_the_flights_log_agrees_with_simulate(small_flight: tuple[Path,
 
 
 def test_a_team_flies_its_sorties_in_order_all_at_once(px4: Path, tmp_path: Path) -> None:
-    # two vehicles, each with two sorties (a 6 min endurance): about 65 s wall
+    # two vehicles, each with two sorties (a 5.5 min endurance): about 65 s wall
     out = plan_small(
-        tmp_path / "team", "--vehicles", "2", "--endurance", "6", "--altitude-step", "20"
+        tmp_path / "team", "--vehicles", "2", "--endurance", "5.5", "--altitude-step", "20"
     )
     report = simulate(out, px4=px4, speed_factor=12, first_instance=FIRST_INSTANCE + 3)
     assert [v["id"] for v in report["vehicles"]] == [1, 2]
